@@ -15,12 +15,11 @@ def urdf_path(name: str = "cf2x.urdf") -> Path:
     ``gym_uav_formation.assets.urdf``; a source checkout that is on ``sys.path`` without
     being installed falls back to ``<repo>/assets/urdf``.
     """
-    try:
-        candidate = Path(str(resources.files("gym_uav_formation.assets.urdf").joinpath(name)))
-        if candidate.is_file():
-            return candidate
-    except (ModuleNotFoundError, TypeError):
-        pass
+    packaged = resources.files("gym_uav_formation").joinpath("assets", "urdf", name)
+    if packaged.is_file():
+        # PyBullet needs a real file: wheels installed as directories give one directly
+        with resources.as_file(packaged) as path:
+            return Path(path)
     candidate = _SOURCE_URDF_DIR / name
     if candidate.is_file():
         return candidate

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +49,7 @@ class CrazyflieParams:
         """Total thrust at max rpm [N]."""
         return self.thrust2weight * self.weight
 
-    @property
+    @cached_property
     def mixer(self) -> np.ndarray:
         """(4, 4) map from squared rotor speeds [rpm^2] to [thrust, tau_x, tau_y, tau_z] in the body frame."""
         x, y = self.rotor_xy[:, 0], self.rotor_xy[:, 1]
