@@ -214,15 +214,16 @@ def test_raw_boundary_states_never_exceed_limits(bc, tilt, T):
     np.testing.assert_allclose(traj.terminal_state()[0], dp / 4, atol=1e-8)
 
 
-def test_runtime_is_vectorized():
-    import time
-
+def test_batch_equals_one_uav_at_a_time():
+    """Vectorized planning of 16 UAVs gives what planning each alone gives (no cross-talk)."""
     rng = np.random.default_rng(3)
-    n = 64
+    n = 16
     p0 = rng.uniform(-10, 10, (n, 3))
     v0, a0 = _uav_states(rng.uniform(-1, 1, (n, 3)), rng.uniform(-1, 1, (n, 3)), 0.5)
     u = rng.choice([-1.0, 1.0], (n, 9))
-    plan_primitives(p0, v0, a0, rng.integers(0, 15, n), u, rng.uniform(-3, 3, n), PARAMS)
-    t = time.perf_counter()
-    plan_primitives(p0, v0, a0, rng.integers(0, 15, n), u, rng.uniform(-3, 3, n), PARAMS)
-    assert time.perf_counter() - t < 1.0  # generous: ~10 ms on a laptop core
+    idx, yaw = rng.integers(0, 15, n), rng.uniform(-3, 3, n)
+    batch = plan_primitives(p0, v0, a0, idx, u, yaw, PARAMS)
+    for i in range(n):
+        one = plan_primitives(p0[i:i + 1], v0[i:i + 1], a0[i:i + 1], idx[i:i + 1], u[i:i + 1], yaw[i:i + 1], PARAMS)
+        np.testing.assert_allclose(one.coeffs[0], batch.coeffs[i], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(one.durations[0], batch.durations[i], rtol=1e-12)
