@@ -93,6 +93,8 @@ def main() -> None:
         worlds = {mode: World(n, obstacles="high", dynamics=mode, seed=0) for mode in ("pybullet", "kinematic")}
         row = {"num_uavs": n}
         runs = {"pybullet": [], "kinematic": [], "peer_style": []}
+        for mode, w in worlds.items():  # warm-up run, discarded (first-touch and cache effects)
+            rtf(w, 1.0)
         for _ in range(args.repeats):  # interleaved, so noise hits all variants alike
             runs["pybullet"].append(rtf(worlds["pybullet"], args.seconds))
             runs["kinematic"].append(rtf(worlds["kinematic"], args.seconds))
