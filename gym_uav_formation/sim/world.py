@@ -21,6 +21,10 @@ from gym_uav_formation.sim.rotations import quat_to_rotmat, rotation_from_thrust
 
 DYNAMICS = ("pybullet", "kinematic")
 _PARK_Z = -1000.0  # unused obstacle bodies wait far below the ground, out of every ray and contact
+# Collision groups. Obstacles keep PyBullet's default group for static bodies (2), which is what
+# the ray-cast sensor looks for; UAVs keep the dynamic default (1). The ground gets its own group
+# so rays skip it (the sensor treats the ground analytically) while UAVs still land on it.
+OBSTACLE_GROUP, UAV_GROUP, GROUND_GROUP = 2, 1, 4
 
 
 @dataclass(frozen=True)
@@ -168,6 +172,7 @@ class World:
         p.setPhysicsEngineParameter(fixedTimeStep=self.physics_dt, numSubSteps=0, deterministicOverlappingPairs=1, physicsClientId=c)
         plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
         self.ground_id = p.createMultiBody(0, plane, physicsClientId=c)
+        p.setCollisionFilterGroupMask(self.ground_id, -1, GROUND_GROUP, UAV_GROUP, physicsClientId=c)
         urdf_file = str(self.params.urdf)
         self.uav_ids = [
             p.loadURDF(urdf_file, [0, 0, 1 + i], flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
