@@ -180,3 +180,58 @@ def test_clock_and_rates():
         for _ in range(96):
             w.step(s)
         assert w.time == pytest.approx(1.0) and w.physics_steps == 480
+
+
+def test_disarmed_uav_falls_and_others_fly_on():
+    with World(2, obstacles="none") as w:
+        start = np.array([[0.0, 0.0, 1.5], [0.0, 2.0, 1.5]])
+        w.reset(positions=start)
+        w.disarm([1])
+        for _ in range(2 * w.ctrl_hz):
+            s = w.step(start)
+        assert np.linalg.norm(s.pos[0] - start[0]) < 0.02
+        assert s.pos[1, 2] < 0.1 and w.contact_matrix()["ground"][1]
+        w.reset(positions=start)
+        assert w.armed.all()
+    with World(2, obstacles="none", dynamics="kinematic") as w:
+        w.reset(positions=start)
+        w.disarm(np.array([False, True]))
+        s = w.step(start + 1.0)
+        np.testing.assert_array_equal(s.pos, [start[0] + 1.0, start[1]])
+
+
+def test_static_bodies_generate_no_contacts():
+    """Obstacles stand on the ground and spares are parked below it: neither may create contact pairs."""
+    with World(2, obstacles="high", seed=0) as w:
+        for seed in range(3):
+            w.reset(seed=seed)
+        s = w.state.pos
+        for _ in range(5):
+            w.step(s)
+        assert p.getContactPoints(physicsClientId=w.client_id) == ()
+
+
+@pytest.mark.parametrize("dynamics", ["pybullet", "kinematic"])
+def test_fly_equals_repeated_steps(dynamics):
+    field = CylinderField.from_rows([(7.0, 0.0, 0.4, 5.0)])
+    k = np.arange(1, 97)[:, None, None] / 48.0
+    start = np.array([[5.0, 0.0, 1.5], [5.0, 2.0, 1.5]])
+    pos = start + k * [1.5, 0.0, 0.0]  # UAV 0 flies into the cylinder
+    vel = np.broadcast_to([1.5, 0.0, 0.0], pos.shape)
+    yaw = np.zeros(pos.shape[:2])
+    with World(2, obstacles=field, dynamics=dynamics) as a, World(2, obstacles=field, dynamics=dynamics) as b:
+        a.reset(positions=start)
+        b.reset(positions=start)
+        log = a.fly(pos, vel, None, yaw)
+        hits = []
+        for t in range(len(pos)):
+            s = b.step(pos[t], vel[t])
+            np.testing.assert_array_equal(log.pos[t], s.pos)
+            hits.append(b.contact_matrix()["obstacle"])
+        np.testing.assert_array_equal(log.obstacle, np.array(hits))
+        assert log.obstacle[:, 0].any() and not log.obstacle[:, 1].any()
+        assert log.times[-1] == pytest.approx(2.0) and a.time == b.time
+        with pytest.raises(ValueError, match="shape"):
+            a.fly(pos[:, :1])
+        with pytest.raises(ValueError, match="NaN"):
+            a.fly(pos, vel=np.full(pos.shape, np.nan))

@@ -71,6 +71,23 @@ class SwarmState:
         return quat_to_rotmat(self.quat)
 
 
+@dataclass(frozen=True)
+class FlightLog:
+    """What :meth:`World.fly` recorded, one row per control tick."""
+
+    times: np.ndarray  # (T,) world time after each tick, s
+    pos: np.ndarray  # (T, N, 3) m
+    vel: np.ndarray  # (T, N, 3) m/s
+    obstacle: np.ndarray  # (T, N) bool: touched an obstacle during the tick
+    ground: np.ndarray  # (T, N) bool
+    uav: np.ndarray  # (T, N) bool: touched another UAV
+    contacts: list  # every Contact event
+
+    @property
+    def any(self) -> np.ndarray:
+        return self.obstacle | self.ground | self.uav
+
+
 class Contact(NamedTuple):
     """One UAV touching something during one physics step of the last control period."""
 
@@ -90,7 +107,8 @@ def default_start_positions(num_uavs: int, center: tuple[float, float], altitude
     return np.column_stack([xy, np.full(num_uavs, altitude)])
 
 
-def _display_available() -> bool:
+def display_available() -> bool:
+    """Whether a GUI can open (on Linux: DISPLAY or WAYLAND_DISPLAY is set)."""
     if not sys.platform.startswith("linux"):
         return True
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
@@ -148,7 +166,7 @@ class World:
         if dynamics not in DYNAMICS:
             raise ValueError(f"dynamics must be one of {DYNAMICS}, got {dynamics!r}")
         field_config.validate()
-        if gui and not _display_available():
+        if gui and not display_available():
             raise RuntimeError("gui=True needs a display (DISPLAY is not set); use the default DIRECT mode headless")
 
         self.num_uavs = int(num_uavs)
@@ -169,7 +187,10 @@ class World:
             raise RuntimeError("could not connect to PyBullet (only one GUI client may exist per process)")
         c = self._client
         p.setGravity(0, 0, -GRAVITY, physicsClientId=c)
-        p.setPhysicsEngineParameter(fixedTimeStep=self.physics_dt, numSubSteps=0, deterministicOverlappingPairs=1, physicsClientId=c)
+        # collisionFilterMode=0: a pair collides only if each body's group is in the other's mask
+        # (PyBullet's default OR rule would let the ground touch every parked or standing obstacle)
+        p.setPhysicsEngineParameter(fixedTimeStep=self.physics_dt, numSubSteps=0, deterministicOverlappingPairs=1,
+                                    collisionFilterMode=0, physicsClientId=c)
         plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
         self.ground_id = p.createMultiBody(0, plane, physicsClientId=c)
         p.setCollisionFilterGroupMask(self.ground_id, -1, GROUND_GROUP, UAV_GROUP, physicsClientId=c)
@@ -254,6 +275,7 @@ class World:
             p.resetBasePositionAndOrientation(b, xyz, q, physicsClientId=c)
             p.resetBaseVelocity(b, [0, 0, 0], [0, 0, 0], physicsClientId=c)
         self.controller.reset()
+        self.armed = np.ones(self.num_uavs, dtype=bool)
         self.time = 0.0
         self.physics_steps = 0
         self._state = SwarmState(pos.pos, quat, np.zeros((self.num_uavs, 3)), np.zeros((self.num_uavs, 3)), np.zeros((self.num_uavs, 4)))
@@ -286,6 +308,15 @@ class World:
         self._body_kind.update({b: ("obstacle", i) for i, b in enumerate(ids)})
         self._body_kind.update({b: ("uav", i) for i, b in enumerate(self.uav_ids)})
         self._uav_index = {b: i for i, b in enumerate(self.uav_ids)}
+
+    def disarm(self, uavs) -> None:
+        """Stop the rotors of ``uavs`` (indices or a boolean mask) until the next reset.
+
+        Disarmed UAVs fall and rest under gravity in pybullet mode and stay put in kinematic mode.
+        """
+        mask = np.zeros(self.num_uavs, dtype=bool)
+        mask[np.asarray(uavs)] = True
+        self.armed &= ~mask
 
     @property
     def obstacle_ids(self) -> list[int]:
@@ -325,6 +356,7 @@ class World:
     def _step_physics(self, ref: Reference) -> None:
         c, s = self._client, self._state
         rpm = self.controller(s.pos, s.quat, s.vel, s.angvel, ref.pos, ref.vel, ref.acc, ref.yaw)
+        rpm[~self.armed] = 0.0
         wrench = body_wrench(self.params, rpm)
         thrust = wrench[:, 0]
         torques = wrench[:, 1:].tolist()
@@ -349,20 +381,80 @@ class World:
         pos, quat, vel, angvel = self._read_state()
         self._state = SwarmState(pos, quat, vel, angvel, rpm)
 
+    def _hold_disarmed(self, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray):
+        """Kinematic mode: disarmed UAVs stay where they are (arrays (..., N, 3))."""
+        if self.armed.all():
+            return pos, vel, acc
+        hold = ~self.armed
+        pos, vel, acc = pos.copy(), vel.copy(), acc.copy()
+        pos[..., hold, :] = self._state.pos[hold]
+        vel[..., hold, :] = 0.0
+        acc[..., hold, :] = 0.0
+        return pos, vel, acc
+
     def _step_kinematic(self, ref: Reference) -> None:
+        pos, vel, acc = self._hold_disarmed(ref.pos, ref.vel, ref.acc)
+        R = rotation_from_thrust_yaw(acc + GRAVITY * np.array([0.0, 0.0, 1.0]), ref.yaw)
+        self._kinematic_tick(pos, vel, R, rotmat_to_quat(R))
+
+    def _kinematic_tick(self, pos: np.ndarray, vel: np.ndarray, R: np.ndarray, quat: np.ndarray) -> None:
         c = self._client
-        R = rotation_from_thrust_yaw(ref.acc + GRAVITY * np.array([0.0, 0.0, 1.0]), ref.yaw)
-        quat = rotmat_to_quat(R)
         R_prev = quat_to_rotmat(self._state.quat)
         # world-frame rate from the attitude change over the period (small-angle log map)
         w_body = vee(0.5 * (np.swapaxes(R_prev, 1, 2) @ R - np.swapaxes(R, 1, 2) @ R_prev)) / self.ctrl_dt
         angvel = np.einsum("nij,nj->ni", R_prev, w_body)
-        for b, xyz, q in zip(self.uav_ids, ref.pos.tolist(), quat.tolist()):
+        for b, xyz, q in zip(self.uav_ids, pos.tolist(), quat.tolist()):
             p.resetBasePositionAndOrientation(b, xyz, q, physicsClientId=c)
         p.performCollisionDetection(physicsClientId=c)
         self.physics_steps += self.substeps
         self._collect_contacts(step_offset=-1)
-        self._state = SwarmState(ref.pos.copy(), quat, ref.vel.copy(), angvel, np.zeros((self.num_uavs, 4)))
+        self._state = SwarmState(pos.copy(), quat, vel.copy(), angvel, np.zeros((self.num_uavs, 4)))
+
+    def fly(self, pos, vel=None, acc=None, yaw=None) -> "FlightLog":
+        """Fly a whole reference of T control ticks, ``pos``/``vel``/``acc`` (T, N, 3) and ``yaw`` (T, N).
+
+        Equivalent to T calls of :meth:`step`, with one validation and (in kinematic mode) the
+        attitudes of all ticks computed at once. Returns the per-tick log.
+        """
+        self._check_open()
+        pos = np.asarray(pos, dtype=np.float64)
+        if pos.ndim != 3 or pos.shape[1:] != (self.num_uavs, 3) or pos.shape[0] < 1:
+            raise ValueError(f"fly() positions must have shape (T, {self.num_uavs}, 3), got {pos.shape}")
+        t = pos.shape[0]
+        shape = (t, self.num_uavs)
+
+        def batch(name, value, want):
+            if value is None:
+                return np.zeros(want)
+            a = np.asarray(value, dtype=np.float64)
+            if a.shape != want:
+                raise ValueError(f"fly() {name} must have shape {want}, got {a.shape}")
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"fly() {name} contains NaN or inf")
+            return a
+
+        P, V, A, Y = batch("pos", pos, shape + (3,)), batch("vel", vel, shape + (3,)), batch("acc", acc, shape + (3,)), batch("yaw", yaw, shape)
+        log_pos, log_vel = np.empty(shape + (3,)), np.empty(shape + (3,))
+        kinds = {k: np.zeros(shape, dtype=bool) for k in ("obstacle", "ground", "uav")}
+        times, events = np.empty(t), []
+        if self.dynamics == "kinematic":
+            P, V, A = self._hold_disarmed(P, V, A)
+            R = rotation_from_thrust_yaw(A + GRAVITY * np.array([0.0, 0.0, 1.0]), Y)
+            Q = rotmat_to_quat(R)
+        for k in range(t):
+            self.contacts = []
+            if self.dynamics == "pybullet":
+                self._step_physics(Reference(P[k], V[k], A[k], Y[k]))
+            else:
+                self._kinematic_tick(P[k], V[k], R[k], Q[k])
+            self.time = self.physics_steps * self.physics_dt
+            times[k] = self.time
+            log_pos[k], log_vel[k] = self._state.pos, self._state.vel
+            for ct in self.contacts:
+                if ct.kind in kinds:
+                    kinds[ct.kind][k, ct.uav] = True
+            events += self.contacts
+        return FlightLog(times, log_pos, log_vel, kinds["obstacle"], kinds["ground"], kinds["uav"], events)
 
     def _read_state(self):
         c = self._client
