@@ -320,3 +320,37 @@ def test_rgb_array_render():
     env.step(straight(env))
     assert not np.array_equal(env.render(), frame)
     env.close()
+
+
+def test_run_episode_writes_video_and_plot(tmp_path):
+    import cv2
+    import imageio.v3 as iio
+
+    from gym_uav_formation.envs.recording import run_episode
+
+    env = FormationTrackingEnv(render_mode="rgb_array", render_size=(96, 72), **{**FAST, "max_steps": 6})
+    metrics = run_episode(env, lambda e, o: straight(e), seed=0, video=[tmp_path / "ep.mp4", tmp_path / "ep.gif"],
+                          plot=tmp_path / "ep.png")
+    env.close()
+    assert metrics["duration_s"] == pytest.approx(3.0)
+    cap = cv2.VideoCapture(str(tmp_path / "ep.mp4"))
+    frames = 0
+    while cap.read()[0]:
+        frames += 1
+    assert frames == 6
+    assert len(iio.imread(tmp_path / "ep.gif", index=None)) <= 6  # Pillow merges identical frames
+    assert cv2.imread(str(tmp_path / "ep.png")) is not None
+    with pytest.raises(ValueError, match="rgb_array"):
+        run_episode(FormationTrackingEnv(**FAST), lambda e, o: straight(e), video=[tmp_path / "x.mp4"])
+
+
+def test_run_episode_example(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "examples" / "run_episode.py"
+    res = subprocess.run([sys.executable, str(script), "--dynamics", "kinematic", "--max-steps", "3", "--size", "96x72",
+                          "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert "tracking_error_m" in res.stdout and (tmp_path / "episode.mp4").stat().st_size > 0

@@ -54,6 +54,9 @@ class SwarmController:
         self._kw = np.asarray(self.gains.kw) * self.params.inertia
         self._mixer_inv = np.linalg.inv(self.params.mixer)
         self._tan_tilt = np.tan(np.deg2rad(self.gains.max_tilt_deg))
+        self._max_up = self.params.thrust2weight * GRAVITY * 0.95 - GRAVITY
+        self._max_rpm_sq = self.params.max_rpm ** 2
+        self._inertia = np.asarray(self.params.inertia)
         self.reset()
 
     def reset(self) -> None:
@@ -63,11 +66,11 @@ class SwarmController:
         """PID + feed-forward, then the tilt, thrust and horizontal limits: (N, 3) [m/s^2]."""
         e_p = ref_pos - pos
         gate = np.abs(e_p) < self.gains.i_zone
-        self._integral = np.clip(self._integral + gate * self._ki * e_p * self.dt, -self.gains.i_limit, self.gains.i_limit)
+        lim = self.gains.i_limit  # np.minimum/maximum: np.clip costs several us per call
+        self._integral = np.minimum(np.maximum(self._integral + gate * self._ki * e_p * self.dt, -lim), lim)
         acc = self._kp * e_p + self._kv * (ref_vel - vel) + ref_acc + self._integral
         # vertical: keep some thrust, never ask for more than the motors give
-        max_up = self.params.thrust2weight * GRAVITY * 0.95 - GRAVITY
-        acc[:, 2] = np.clip(acc[:, 2], -0.7 * GRAVITY, max_up)
+        acc[:, 2] = np.minimum(np.maximum(acc[:, 2], -0.7 * GRAVITY), self._max_up)
         horiz = np.sqrt(acc[:, 0] ** 2 + acc[:, 1] ** 2)
         limit = np.minimum(self.gains.max_acc, self._tan_tilt * (acc[:, 2] + GRAVITY))
         scale = np.where(horiz > limit, limit / np.maximum(horiz, 1e-12), 1.0)
@@ -87,11 +90,11 @@ class SwarmController:
         E = R_d.transpose(0, 2, 1) @ R
         e_R = 0.5 * vee(E - E.transpose(0, 2, 1))  # R^T R_d is the transpose of R_d^T R
         w_body = (angvel[:, None, :] @ R)[:, 0]
-        J = self.params.inertia
-        torque = -self._kR * e_R - self._kw * w_body + cross(w_body, J * w_body)
-        wrench = np.concatenate([np.maximum(thrust, 0.0)[:, None], torque], axis=1)
+        wrench = np.empty((len(thrust), 4))
+        wrench[:, 0] = np.maximum(thrust, 0.0)
+        wrench[:, 1:] = -self._kR * e_R - self._kw * w_body + cross(w_body, self._inertia * w_body)
         rpm_sq = wrench @ self._mixer_inv.T
-        return np.sqrt(np.clip(rpm_sq, 0.0, self.params.max_rpm ** 2))
+        return np.sqrt(np.minimum(np.maximum(rpm_sq, 0.0), self._max_rpm_sq))
 
 
 def body_wrench(params: CrazyflieParams, rpm: np.ndarray) -> np.ndarray:

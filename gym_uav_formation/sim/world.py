@@ -471,21 +471,19 @@ class World:
         points = p.getContactPoints(physicsClientId=self._client)
         if not points:
             return
-        seen = set()
-        kinds, uav_index, margin = self._body_kind, self._uav_index, self.contact_margin
+        margin = self.contact_margin
+        pairs = {(pt[1], pt[2]) for pt in points if pt[8] <= margin}  # one entry per touching pair
+        kinds, uav_index = self._body_kind, self._uav_index
         step = self.physics_steps + step_offset
-        for pt in points:
-            a, b, dist = pt[1], pt[2], pt[8]
-            if dist > margin:
-                continue
+        seen = set()
+        for a, b in pairs:
             for me, other in ((a, b), (b, a)):
                 i = uav_index.get(me)
                 if i is None:
                     continue
                 kind, j = kinds.get(other, ("unknown", -1))
-                key = (i, kind, j)
-                if key not in seen:
-                    seen.add(key)
+                if (i, kind, j) not in seen:
+                    seen.add((i, kind, j))
                     self.contacts.append(Contact(step, i, kind, j))
 
     def contact_matrix(self) -> dict[str, np.ndarray]:
