@@ -354,3 +354,26 @@ def test_run_episode_example(tmp_path):
                           "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert "tracking_error_m" in res.stdout and (tmp_path / "episode.mp4").stat().st_size > 0
+
+
+@pytest.mark.parametrize("cause", ["ground", "bounds"])
+def test_uav_that_cannot_fly_is_terminated(cause):
+    from gym_uav_formation.sim.obstacles import FieldConfig
+
+    kw = {"min_altitude": 0.5} if cause == "ground" else {"field_config": FieldConfig(area=(0.0, -5.0, 12.0, 5.0)), "bounds_margin": 0.0}
+    env = FormationTrackingEnv(num_uavs=3, obstacles="none", max_steps=30, dynamics="kinematic", **kw)
+    env.reset(seed=0)
+    primitive = 6 if cause == "ground" else 7  # 6: straight ahead, 20 deg down; 7: straight ahead, level
+    for _ in range(30):
+        live = list(env.agents)
+        _, _, terms, _, infos = env.step({a: {"primitive": primitive, "refine": np.zeros(9, np.float32)} for a in live})
+        if any(terms.values()):
+            break
+    dead = [env.agent_index[a] for a in live if terms[a]]
+    assert dead and all(infos[a]["crashed"] for a in live if terms[a])
+    pos = env.world.state.pos[dead]
+    if cause == "ground":
+        assert np.all(pos[:, 2] < 0.5)
+    else:
+        assert np.all(pos[:, 0] > 12.0)
+    env.close()
