@@ -31,34 +31,11 @@ from typing import Any
 
 import numpy as np
 
+from gym_uav_formation.validation import finite_float, nonnegative, vec3
+
 __all__ = ["TargetEstimator", "cv_process_noise", "cv_transition"]
 
 
-
-def _finite(name: str, value: Any) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
-    if isinstance(value, bool) or not np.isfinite(out):
-        raise ValueError(f"{name} must be a finite real number, got {value!r}")
-    return out
-
-
-def _nonneg(name: str, value: Any) -> float:
-    out = _finite(name, value)
-    if out < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {out}")
-    return out
-
-
-def _pos3(name: str, value: Any) -> np.ndarray:
-    arr = np.array(value, dtype=float)
-    if arr.shape != (3,):
-        raise ValueError(f"{name} must have shape (3,), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or inf")
-    return arr
 
 
 def cv_transition(dt: float) -> np.ndarray:
@@ -101,14 +78,14 @@ class TargetEstimator:
         init_vel_std: float = 1.0,
         meas_floor: float = 1e-9,
     ) -> None:
-        self.dt = _finite("dt", dt)
+        self.dt = finite_float("dt", dt)
         if self.dt <= 0.0:
             raise ValueError(f"dt must be > 0, got {self.dt}")
-        self.meas_std = _nonneg("meas_std", meas_std)
-        self.accel_std = _nonneg("accel_std", accel_std)
-        self.init_pos_std = _nonneg("init_pos_std", init_pos_std)
-        self.init_vel_std = _nonneg("init_vel_std", init_vel_std)
-        self.meas_floor = _finite("meas_floor", meas_floor)
+        self.meas_std = nonnegative("meas_std", meas_std)
+        self.accel_std = nonnegative("accel_std", accel_std)
+        self.init_pos_std = nonnegative("init_pos_std", init_pos_std)
+        self.init_vel_std = nonnegative("init_vel_std", init_vel_std)
+        self.meas_floor = finite_float("meas_floor", meas_floor)
         if self.meas_floor <= 0.0:
             raise ValueError(f"meas_floor must be > 0, got {self.meas_floor}")
         self._F = cv_transition(self.dt)
@@ -178,7 +155,7 @@ class TargetEstimator:
     # --- API --------------------------------------------------------------------------------------------
     def measure(self, true_pos: Any) -> np.ndarray:
         """One noisy measurement ``true_pos + N(0, meas_std^2 I)`` (3,) [m] from the generator given at reset."""
-        p = _pos3("true_pos", true_pos)
+        p = vec3("true_pos", true_pos)
         if self._rng is None:
             raise RuntimeError("call reset(true_pos, rng) before measure()/update()")
         return p + self.meas_std * self._rng.standard_normal(3)
@@ -189,7 +166,7 @@ class TargetEstimator:
         ``rng`` is used for all later measurement draws (None: fresh entropy).  The covariance starts at
         ``diag(init_pos_std^2, init_vel_std^2)`` per axis.
         """
-        p = _pos3("true_pos", true_pos)
+        p = vec3("true_pos", true_pos)
         if rng is None:
             rng = np.random.default_rng()
         elif not isinstance(rng, np.random.Generator):
@@ -218,7 +195,7 @@ class TargetEstimator:
 
         Returns ``(est_pos (3,), est_vel (3,))``.
         """
-        z = _pos3("z", z)
+        z = vec3("z", z)
         self._check_ready()
         F, Q = self._F, self._Q
         x_pred = self._x @ F.T  # (3, 2)
@@ -243,7 +220,7 @@ class TargetEstimator:
 
     def predict(self, horizon: float) -> tuple[np.ndarray, np.ndarray]:
         """Extrapolated ``(pos (3,), vel (3,))`` at ``horizon`` [s] >= 0 ahead under the CV model (no state change)."""
-        h = _nonneg("horizon", horizon)
+        h = nonnegative("horizon", horizon)
         self._check_ready()
         return self._x[:, 0] + h * self._x[:, 1], self._x[:, 1].copy()
 

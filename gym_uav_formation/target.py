@@ -23,6 +23,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from gym_uav_formation.validation import finite_float, nonnegative, positive, vec3
+
 __all__ = [
     "TARGET_MODELS",
     "RandomSmoothTarget",
@@ -38,39 +40,6 @@ StateArrays = tuple[np.ndarray, np.ndarray, np.ndarray]
 # ----------------------------------------------------------------------------------------------------------
 # validation helpers
 # ----------------------------------------------------------------------------------------------------------
-def _finite_float(name: str, value: Any) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
-    if isinstance(value, bool) or not np.isfinite(out):
-        raise ValueError(f"{name} must be a finite real number, got {value!r}")
-    return out
-
-
-def _positive(name: str, value: Any) -> float:
-    out = _finite_float(name, value)
-    if out <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {out}")
-    return out
-
-
-def _nonnegative(name: str, value: Any) -> float:
-    out = _finite_float(name, value)
-    if out < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {out}")
-    return out
-
-
-def _vec3(name: str, value: Any) -> np.ndarray:
-    arr = np.array(value, dtype=float)
-    if arr.shape != (3,):
-        raise ValueError(f"{name} must have shape (3,), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or inf")
-    return arr
-
-
 def _check_rng(rng: Any) -> np.random.Generator:
     if rng is None:
         return np.random.default_rng()
@@ -109,7 +78,7 @@ class TargetMotion(ABC):
         arr = np.asarray(t)
         if arr.ndim != 0:
             raise ValueError(f"t must be a scalar, got shape {arr.shape}; use states() for arrays")
-        tf = _finite_float("t", t)
+        tf = finite_float("t", t)
         if tf < 0.0:
             raise ValueError(f"t must be >= 0, got {tf}")
         pos, vel, acc = self._evaluate(np.array([tf]))
@@ -161,15 +130,15 @@ class SinusoidTarget(TargetMotion):
         phase: float = 0.0,
         course_length: float = 90.0,
     ) -> None:
-        self._start = _vec3("start", start)
-        self.speed = _positive("speed", speed)
-        self.amplitude = _nonnegative("amplitude", amplitude)
-        self.period = _positive("period", period)
-        self.phase = _finite_float("phase", phase)
+        self._start = vec3("start", start)
+        self.speed = positive("speed", speed)
+        self.amplitude = nonnegative("amplitude", amplitude)
+        self.period = positive("period", period)
+        self.phase = finite_float("phase", phase)
         if isinstance(course_length, (int, float, np.number)) and float(course_length) == np.inf:
             self.course_length = float("inf")
         else:
-            self.course_length = _positive("course_length", course_length)
+            self.course_length = positive("course_length", course_length)
         self._omega = 2.0 * np.pi / self.period
 
     @property
@@ -249,7 +218,7 @@ class WaypointTarget(TargetMotion):
         if np.any(chords <= 1e-9):
             k = int(np.argmax(chords <= 1e-9))
             raise ValueError(f"waypoints {k} and {k + 1} coincide; consecutive waypoints must be distinct")
-        self.speed = _positive("speed", speed)
+        self.speed = positive("speed", speed)
         if isinstance(n_sub, bool) or int(n_sub) != n_sub or n_sub < 1:
             raise ValueError(f"n_sub must be an integer >= 1, got {n_sub!r}")
         if isinstance(newton_iterations, bool) or int(newton_iterations) != newton_iterations or newton_iterations < 1:
@@ -457,10 +426,10 @@ class RandomSmoothTarget(TargetMotion):
         max_speed_deviation: float = 0.5,
         rng: np.random.Generator | None = None,
     ) -> None:
-        self._start = _vec3("start", start)
-        self.speed_mean = _positive("speed_mean", speed_mean)
-        self.speed_std = _nonnegative("speed_std", speed_std)
-        self.heading_std = _nonnegative("heading_std", heading_std)
+        self._start = vec3("start", start)
+        self.speed_mean = positive("speed_mean", speed_mean)
+        self.speed_std = nonnegative("speed_std", speed_std)
+        self.heading_std = nonnegative("heading_std", heading_std)
         if self.heading_std >= np.pi / 2:
             raise ValueError(f"heading_std must be < pi/2, got {self.heading_std}")
         yb = np.array(y_bounds, dtype=float)
@@ -469,15 +438,15 @@ class RandomSmoothTarget(TargetMotion):
         if not yb[0] <= self._start[1] <= yb[1]:
             raise ValueError(f"start y={self._start[1]} is outside y_bounds {tuple(yb)}")
         self.y_bounds = (float(yb[0]), float(yb[1]))
-        self.course_length = _positive("course_length", course_length)
-        self.tau = _positive("tau", tau)
-        self.bandwidth_ratio = _finite_float("bandwidth_ratio", bandwidth_ratio)
+        self.course_length = positive("course_length", course_length)
+        self.tau = positive("tau", tau)
+        self.bandwidth_ratio = finite_float("bandwidth_ratio", bandwidth_ratio)
         if self.bandwidth_ratio < 1.0:
             raise ValueError(f"bandwidth_ratio must be >= 1, got {self.bandwidth_ratio}")
         if isinstance(n_components, bool) or int(n_components) != n_components or n_components < 1:
             raise ValueError(f"n_components must be an integer >= 1, got {n_components!r}")
         self.n_components = int(n_components)
-        self.max_speed_deviation = _nonnegative("max_speed_deviation", max_speed_deviation)
+        self.max_speed_deviation = nonnegative("max_speed_deviation", max_speed_deviation)
         if self.max_speed_deviation >= 1.0:
             raise ValueError(f"max_speed_deviation must be < 1, got {self.max_speed_deviation}")
         self.reset(rng)

@@ -107,7 +107,7 @@ class FormationTrackingEnv(ParallelEnv):
     # "human" (the PyBullet GUI) is offered only where a display exists, so checkers that build
     # the env in every listed mode work headless; asking for it without a display raises.
     metadata = {"name": "gym_uav_formation/FormationTracking-v0",
-                "render_modes": ["rgb_array"] + (["human"] if display_available() else []), "render_fps": 24,
+                "render_modes": ["rgb_array"] + (["human"] if display_available() else []), "render_fps": 2,  # one frame per decision, real time
                 "is_parallelizable": True}
 
     def __init__(

@@ -17,6 +17,7 @@ import pybullet as p
 from gym_uav_formation.sim.control import ControlGains, SwarmController, body_wrench
 from gym_uav_formation.sim.crazyflie import GRAVITY, CrazyflieParams, load_crazyflie
 from gym_uav_formation.sim.obstacles import CylinderField, FieldConfig, ObstacleSpec, is_random_spec, resolve_obstacles
+from gym_uav_formation.validation import finite_array
 from gym_uav_formation.sim.rotations import quat_to_rotmat, rotation_from_thrust_yaw, rotmat_to_quat, vee
 
 DYNAMICS = ("pybullet", "kinematic")
@@ -42,14 +43,7 @@ class Reference:
         n = num_uavs
 
         def arr(name, value, shape):
-            if value is None:
-                return np.zeros(shape)
-            a = np.asarray(value, dtype=np.float64)
-            if a.shape != shape:
-                raise ValueError(f"reference {name} must have shape {shape}, got {a.shape}")
-            if not np.all(np.isfinite(a)):
-                raise ValueError(f"reference {name} contains NaN or inf")
-            return a.copy()
+            return np.zeros(shape) if value is None else finite_array(f"reference {name}", value, shape)
 
         if pos is None:
             raise ValueError("reference pos is required")
@@ -395,14 +389,17 @@ class World:
     def _step_kinematic(self, ref: Reference) -> None:
         pos, vel, acc = self._hold_disarmed(ref.pos, ref.vel, ref.acc)
         R = rotation_from_thrust_yaw(acc + GRAVITY * np.array([0.0, 0.0, 1.0]), ref.yaw)
-        self._kinematic_tick(pos, vel, R, rotmat_to_quat(R))
-
-    def _kinematic_tick(self, pos: np.ndarray, vel: np.ndarray, R: np.ndarray, quat: np.ndarray) -> None:
-        c = self._client
         R_prev = quat_to_rotmat(self._state.quat)
-        # world-frame rate from the attitude change over the period (small-angle log map)
-        w_body = vee(0.5 * (np.swapaxes(R_prev, 1, 2) @ R - np.swapaxes(R, 1, 2) @ R_prev)) / self.ctrl_dt
-        angvel = np.einsum("nij,nj->ni", R_prev, w_body)
+        self._kinematic_tick(pos, vel, rotmat_to_quat(R), self._attitude_rate(R_prev[None], R[None])[0])
+
+    def _attitude_rate(self, R_prev: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """World-frame angular velocity (..., N, 3) from the attitude change over one tick (small-angle log map)."""
+        Rt = np.swapaxes(R, -1, -2)
+        w_body = vee(0.5 * (np.swapaxes(R_prev, -1, -2) @ R - Rt @ R_prev)) / self.ctrl_dt
+        return np.einsum("...ij,...j->...i", R_prev, w_body)
+
+    def _kinematic_tick(self, pos: np.ndarray, vel: np.ndarray, quat: np.ndarray, angvel: np.ndarray) -> None:
+        c = self._client
         for b, xyz, q in zip(self.uav_ids, pos.tolist(), quat.tolist()):
             p.resetBasePositionAndOrientation(b, xyz, q, physicsClientId=c)
         p.performCollisionDetection(physicsClientId=c)
@@ -424,14 +421,7 @@ class World:
         shape = (t, self.num_uavs)
 
         def batch(name, value, want):
-            if value is None:
-                return np.zeros(want)
-            a = np.asarray(value, dtype=np.float64)
-            if a.shape != want:
-                raise ValueError(f"fly() {name} must have shape {want}, got {a.shape}")
-            if not np.all(np.isfinite(a)):
-                raise ValueError(f"fly() {name} contains NaN or inf")
-            return a
+            return np.zeros(want) if value is None else finite_array(f"fly() {name}", value, want)
 
         P, V, A, Y = batch("pos", pos, shape + (3,)), batch("vel", vel, shape + (3,)), batch("acc", acc, shape + (3,)), batch("yaw", yaw, shape)
         log_pos, log_vel = np.empty(shape + (3,)), np.empty(shape + (3,))
@@ -441,12 +431,14 @@ class World:
             P, V, A = self._hold_disarmed(P, V, A)
             R = rotation_from_thrust_yaw(A + GRAVITY * np.array([0.0, 0.0, 1.0]), Y)
             Q = rotmat_to_quat(R)
+            R_prev = np.concatenate([quat_to_rotmat(self._state.quat)[None], R[:-1]])
+            W = self._attitude_rate(R_prev, R)
         for k in range(t):
             self.contacts = []
             if self.dynamics == "pybullet":
                 self._step_physics(Reference(P[k], V[k], A[k], Y[k]))
             else:
-                self._kinematic_tick(P[k], V[k], R[k], Q[k])
+                self._kinematic_tick(P[k], V[k], Q[k], W[k])
             self.time = self.physics_steps * self.physics_dt
             times[k] = self.time
             log_pos[k], log_vel[k] = self._state.pos, self._state.vel
