@@ -56,7 +56,7 @@ from gym_uav_formation.sim.obstacles import CylinderField
 __all__ = ["signed_distance", "signed_distance_and_gradient", "cylinder_signed_distance"]
 
 #: Largest number of (point, cylinder) pairs evaluated at once by the dense path.
-_CHUNK_PAIRS = 1 << 21
+_CHUNK_PAIRS = 1 << 18  # (point, cylinder) pairs per chunk: bounds the temporaries to ~30 MB
 
 
 def _as_points(points: np.ndarray) -> Tuple[np.ndarray, Tuple[int, ...]]:
