@@ -343,14 +343,18 @@ class FormationTrackingEnv(ParallelEnv):
             act = actions[agent]
             if not isinstance(act, dict) or set(act) != {"primitive", "refine"}:
                 raise ValueError(f"action of {agent} must be a dict with keys 'primitive' and 'refine'")
-            prim = np.asarray(act["primitive"])
-            if prim.shape not in ((), (1,)) or not np.issubdtype(prim.dtype, np.integer) and not (
-                    np.issubdtype(prim.dtype, np.floating) and np.isfinite(prim).all() and float(prim.reshape(-1)[0]).is_integer()):
+            prim = np.asarray(act["primitive"]).reshape(-1)
+            whole = prim.size == 1 and (prim.dtype.kind in "iu" or (
+                prim.dtype.kind == "f" and np.isfinite(prim).all() and float(prim[0]).is_integer()))
+            if not whole:
                 raise ValueError(f"primitive of {agent} must be one integer, got {act['primitive']!r}")
-            k = int(prim.reshape(-1)[0])
+            k = int(prim[0])
             if not 0 <= k < n_prim:
                 raise ValueError(f"primitive of {agent} must be in [0, {n_prim - 1}], got {k}")
-            ref = np.asarray(act["refine"], dtype=np.float64)
+            try:
+                ref = np.asarray(act["refine"], dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(f"refine of {agent} must be 9 numbers, got {act['refine']!r}") from None
             if ref.shape != (9,):
                 raise ValueError(f"refine of {agent} must have shape (9,), got {ref.shape}")
             if not np.all(np.isfinite(ref)):
