@@ -17,6 +17,8 @@ def run_episode(env: FormationTrackingEnv, policy: Policy, *, seed: Optional[int
                 fps: Optional[float] = None, plot: Optional[str | Path] = None, frame_every: int = 1) -> dict:
     """Play one episode with ``policy(env, observations) -> actions``; return its episode metrics.
 
+    ``observations`` holds the live agents only, so ``act``-style controllers can map it directly.
+
     ``video`` paths (``.mp4`` H.264 and/or ``.gif``) receive one ``rgb_array`` frame per env step
     (every ``frame_every`` steps), played at ``fps`` (default: real time, 1 / decision_period).
     ``plot`` receives the top-down trajectory PNG (obstacles, UAV paths coloured by time, target dashed).
@@ -37,7 +39,8 @@ def run_episode(env: FormationTrackingEnv, policy: Policy, *, seed: Optional[int
                 frame = env.render()
                 for rec in recorders:
                     rec.append(frame)
-            obs, *_ = env.step(policy(env, obs))
+            live = {a: obs[a] for a in env.agents}  # agents that just terminated left obs too
+            obs, *_ = env.step(policy(env, live))
             step += 1
     finally:
         for rec in recorders:

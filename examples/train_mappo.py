@@ -1,0 +1,104 @@
+"""Train the graph MAPPO policy on FormationTracking-v0.
+
+    python examples/train_mappo.py --scenario paper-medium --num-uavs 6 --dynamics kinematic \\
+        --timesteps 500000 --n-envs 2 --seed 0 --out runs/mappo
+
+Every run writes <out>/checkpoints/*.zip, <out>/progress.csv (SB3's CSV logger), <out>/final.zip
+and <out>/training_curve.png. ``--resume <zip>`` continues from a checkpoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from stable_baselines3.common.callbacks import CheckpointCallback
+from stable_baselines3.common.logger import configure
+
+from policies.mappo import MAPPO
+from policies.vec_env import make_formation_vec_env
+
+
+@dataclass
+class Config:
+    scenario: str = "paper-medium"
+    num_uavs: int = 6
+    dynamics: str = "kinematic"
+    timesteps: int = 500_000  # agent-steps
+    n_envs: int = 2  # environment copies, each in its own subprocess when > 1
+    n_steps: int = 128  # rollout length per slot
+    batch_size: int = 512
+    n_epochs: int = 4
+    learning_rate: float = 3e-4
+    seed: int = 0
+    out: str = "runs/mappo"
+    resume: str = ""
+    checkpoint_every: int = 50_000  # agent-steps
+    torch_threads: int = 1
+
+
+def parse() -> Config:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    for name, value in asdict(Config()).items():
+        ap.add_argument("--" + name.replace("_", "-"), type=type(value), default=value)
+    return Config(**vars(ap.parse_args()))
+
+
+def make_env(cfg: Config):
+    return make_formation_vec_env(cfg.n_envs, subprocess=cfg.n_envs > 1, seed=cfg.seed, scenario=cfg.scenario,
+                                  num_uavs=cfg.num_uavs, dynamics=cfg.dynamics)
+
+
+def plot_curve(progress_csv: Path, out_png: Path) -> None:
+    """Mean episode return per agent against agent-steps, from SB3's CSV log."""
+    rows = list(csv.DictReader(progress_csv.open()))
+    pts = [(float(r["time/total_timesteps"]), float(r["rollout/ep_rew_mean"])) for r in rows
+           if r.get("rollout/ep_rew_mean") not in (None, "")]
+    W, H, m = 720, 420, 50
+    img = np.full((H, W, 3), 255, np.uint8)
+    cv2.putText(img, "mean episode return per agent vs agent-steps", (m, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    if len(pts) >= 2:
+        x, y = np.array(pts).T
+        lo, hi = y.min(), y.max() if y.max() > y.min() else y.min() + 1
+        px = (m + (x - x.min()) / max(x.max() - x.min(), 1) * (W - 2 * m)).astype(int)
+        py = (H - m - (y - lo) / (hi - lo) * (H - 2 * m)).astype(int)
+        cv2.polylines(img, [np.stack([px, py], 1)], False, (200, 90, 30), 2, cv2.LINE_AA)
+        for val, yy in ((hi, m), (lo, H - m)):
+            cv2.putText(img, f"{val:.0f}", (5, yy + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(img, f"{x.max():.0f}", (W - m - 40, H - m + 20), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.rectangle(img, (m, m), (W - m, H - m), (180, 180, 180), 1)
+    cv2.imwrite(str(out_png), img)
+
+
+def main(cfg: Config) -> Path:
+    torch.set_num_threads(cfg.torch_threads)
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
+    env = make_env(cfg)
+    if cfg.resume:
+        model = MAPPO.load(cfg.resume, env=env, device="cpu")
+    else:
+        model = MAPPO(env, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
+                      learning_rate=cfg.learning_rate, seed=cfg.seed, device="cpu", verbose=1)
+    model.set_logger(configure(str(out), ["stdout", "csv"]))
+    every = max(1, cfg.checkpoint_every // env.num_envs)
+    t0 = time.time()
+    model.learn(cfg.timesteps, callback=CheckpointCallback(every, str(out / "checkpoints"), name_prefix="mappo"),
+                reset_num_timesteps=not cfg.resume)
+    model.save(out / "final.zip")
+    plot_curve(out / "progress.csv", out / "training_curve.png")
+    print(f"trained {cfg.timesteps} agent-steps in {time.time() - t0:.0f} s; wrote {out}/final.zip and training_curve.png")
+    env.close()
+    return out / "final.zip"
+
+
+if __name__ == "__main__":
+    main(parse())

@@ -1,0 +1,79 @@
+"""The graph MAPPO actor-critic policy: SB3's ActorCriticPolicy with our extractor and distribution."""
+
+from __future__ import annotations
+
+from typing import Any, Optional
+
+import torch
+from stable_baselines3.common.policies import ActorCriticPolicy
+from torch import nn
+
+from policies.distribution import HybridActionDistribution
+from policies.features import GraphFeaturesExtractor, SplitMlpExtractor
+from policies.value_norm import ValueNorm
+
+
+class GraphMAPPOPolicy(ActorCriticPolicy):
+    """Actor: local observation -> hybrid (primitive, refinement) distribution. Critic: local + global state.
+
+    Extra keywords: ``pi``/``vf`` hidden sizes of the split MLP extractor, ``log_std_init``,
+    ``entropy_weights`` (categorical, Gaussian), ``value_norm`` (MAPPO's ValueNorm: the value head
+    predicts normalized returns, and :meth:`predict_values` returns them de-normalized).
+    """
+
+    def __init__(self, observation_space, action_space, lr_schedule, *, pi: Optional[list[int]] = None,
+                 vf: Optional[list[int]] = None, log_std_init: float = -0.5, entropy_weights: tuple[float, float] = (1.0, 0.1),
+                 value_norm: bool = True, features_extractor_kwargs: Optional[dict] = None, **kwargs: Any) -> None:
+        self._pi, self._vf = pi or [128], vf or [128]
+        self._log_std_init, self._entropy_weights = log_std_init, entropy_weights
+        self.use_value_norm = value_norm
+        self.normalized_values = False  # True while MAPPO.train() compares values in normalized space
+        kwargs.setdefault("ortho_init", True)
+        super().__init__(observation_space, action_space, lr_schedule, features_extractor_class=GraphFeaturesExtractor,
+                         features_extractor_kwargs=features_extractor_kwargs or {}, share_features_extractor=True, **kwargs)
+
+    def _build_mlp_extractor(self) -> None:
+        fe = self.features_extractor
+        self.mlp_extractor = SplitMlpExtractor(fe.actor_dim, fe.critic_dim, self._pi, self._vf)
+
+    def _build(self, lr_schedule) -> None:
+        self._build_mlp_extractor()
+        n_prim = int(self.action_space.high[0]) + 1
+        self.action_dist = HybridActionDistribution(n_primitives=n_prim, refine_dim=self.action_space.shape[0] - 1,
+                                                    entropy_weights=self._entropy_weights)
+        self.action_net, self.primitive_embedding, self.refine_net, self.log_std = self.action_dist.proba_distribution_net(
+            latent_dim=self.mlp_extractor.latent_dim_pi, log_std_init=self._log_std_init)
+        self.value_net = nn.Linear(self.mlp_extractor.latent_dim_vf, 1)
+        self.value_normalizer = ValueNorm()
+        if self.ortho_init:
+            for module, gain in ((self.features_extractor, 2 ** 0.5), (self.mlp_extractor, 2 ** 0.5), (self.value_net, 1.0)):
+                module.apply(lambda m, g=gain: self.init_weights(m, gain=g))
+        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+
+    def _get_action_dist_from_latent(self, latent_pi: torch.Tensor) -> HybridActionDistribution:
+        return self.action_dist.proba_distribution(self.action_net(latent_pi), latent_pi)
+
+    def _denorm(self, values: torch.Tensor) -> torch.Tensor:
+        if self.use_value_norm and not self.normalized_values:
+            return self.value_normalizer.denormalize(values)
+        return values
+
+    def forward(self, obs, deterministic: bool = False):
+        actions, values, log_prob = super().forward(obs, deterministic)
+        return actions, self._denorm(values), log_prob
+
+    def evaluate_actions(self, obs, actions):
+        values, log_prob, entropy = super().evaluate_actions(obs, actions)
+        return self._denorm(values), log_prob, entropy
+
+    def predict_values(self, obs) -> torch.Tensor:
+        return self._denorm(super().predict_values(obs))
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(pi=self._pi, vf=self._vf, log_std_init=self._log_std_init, entropy_weights=self._entropy_weights,
+                    value_norm=self.use_value_norm)
+        for key in ("features_extractor_class", "share_features_extractor", "use_sde", "squash_output", "full_std",
+                    "use_expln", "sde_net_arch", "log_std_init_"):
+            data.pop(key, None)
+        return data

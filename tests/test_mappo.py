@@ -1,0 +1,94 @@
+"""MAPPO on the graph policy: log-prob consistency, ValueNorm, save/load, variable N, learning."""
+
+import numpy as np
+import pytest
+import torch
+
+from gym_uav_formation.envs import FormationTrackingEnv
+from policies.controllers import FlyAtTargetController, PolicyController, RandomController, load_policy
+from policies.mappo import MAPPO
+from policies.value_norm import ValueNorm
+from policies.vec_env import make_formation_vec_env
+
+torch.set_num_threads(1)
+EASY = dict(scenario="paper-low", num_uavs=3, obstacles="none", dynamics="kinematic", sensing=None, max_steps=16)
+SMALL = dict(policy_kwargs=dict(features_extractor_kwargs=dict(use_voxels=False)), n_steps=32, batch_size=96, n_epochs=4)
+
+
+def episode_return(controller, seeds=(100, 101, 102), **env_kw) -> float:
+    total = []
+    for seed in seeds:
+        env = FormationTrackingEnv(**{**EASY, **env_kw})
+        obs, _ = env.reset(seed=seed)
+        ret = 0.0
+        while env.agents:
+            obs, rew, *_ = env.step(controller.act({a: obs[a] for a in env.agents}))
+            ret += float(np.mean(list(rew.values())))
+        total.append(ret)
+        env.close()
+    return float(np.mean(total))
+
+
+def test_value_norm_round_trip_and_statistics():
+    vn = ValueNorm(beta=0.9)
+    data = torch.randn(4000) * 7.0 + 3.0
+    for chunk in data.split(100):
+        vn.update(chunk)
+    mean, std = vn.stats()
+    assert float(mean) == pytest.approx(3.0, abs=0.6) and float(std) == pytest.approx(7.0, rel=0.15)
+    x = torch.linspace(-5, 5, 11)
+    torch.testing.assert_close(vn.denormalize(vn.normalize(x)), x)
+
+
+def test_first_epoch_ratios_are_one_with_voxels():
+    venv = make_formation_vec_env(1, seed=0, **{**EASY, "sensing": "analytic", "obstacles": "low"})
+    model = MAPPO(venv, n_steps=16, batch_size=24, n_epochs=1, seed=0)
+    model.learn(96)
+    assert model.initial_ratio_deviation < 1e-5
+    venv.close()
+
+
+def test_save_load_predict_and_variable_n(tmp_path):
+    venv = make_formation_vec_env(1, seed=0, **EASY)
+    model = MAPPO(venv, seed=0, **SMALL)
+    model.learn(96)
+    model.save(tmp_path / "m.zip")
+    a, b = PolicyController(model.policy), load_policy(tmp_path / "m.zip")
+    for n in (3, 6, 12):  # trained with 3 UAVs, the same weights fly any N up to max_agents
+        env = FormationTrackingEnv(**{**EASY, "num_uavs": n})
+        obs, _ = env.reset(seed=0)
+        act_a, act_b = a.act(obs), b.act(obs)
+        assert set(act_a) == set(env.agents)
+        for ag in act_a:
+            assert act_a[ag]["primitive"] == act_b[ag]["primitive"]
+            np.testing.assert_array_equal(act_a[ag]["refine"], act_b[ag]["refine"])
+        env.step(act_a)  # real env accepts them
+        env.close()
+    # SB3's own predict on the vec env observation agrees with the controller
+    obs = venv.reset()
+    flat, _ = model.predict(obs, deterministic=True)
+    assert flat.shape == (3, 10)
+    venv.close()
+
+
+def test_short_training_improves_the_return():
+    untrained_model = MAPPO(make_formation_vec_env(1, seed=0, **EASY), seed=0, **SMALL)
+    before = episode_return(PolicyController(untrained_model.policy))
+    venv = make_formation_vec_env(1, seed=0, **EASY)
+    model = MAPPO(venv, seed=0, **SMALL)
+    model.learn(6000)
+    after = episode_return(PolicyController(model.policy))
+    venv.close()
+    # the untrained policy pays mostly the snap of random-ish refinements; 30% better is far beyond noise
+    assert after > before + 0.3 * abs(before), (before, after)
+
+
+def test_reference_controllers_follow_the_protocol():
+    env = FormationTrackingEnv(**EASY)
+    obs, _ = env.reset(seed=0)
+    for c in (RandomController(0), FlyAtTargetController()):
+        c.reset({})
+        acts = c.act(obs)
+        assert set(acts) == set(obs)
+        env.step(acts)
+    env.close()
