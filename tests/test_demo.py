@@ -19,5 +19,5 @@ def test_demo_flies_and_writes_png(tmp_path, capsys):
 
 
 def test_cli_demo(tmp_path):
-    assert main(["demo", "--duration", "2", "--obstacles", "low", "--out", str(tmp_path)]) == 0
+    assert main(["demo", "--no-policy", "--duration", "2", "--obstacles", "low", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "demo_trajectories.png").is_file()

@@ -98,7 +98,7 @@ def test_observations_lie_in_their_spaces_and_terms_sum(dynamics):
         assert set(rewards) == set(live)
         for a in live:
             t = infos[a]["reward_terms"]
-            assert set(t) == {"r_f", "r_t", "r_o", "r_s", "collision"}
+            assert set(t) == {"r_f", "r_t", "r_o", "r_s", "collision", "crash"}
             assert sum(t.values()) == pytest.approx(rewards[a], rel=1e-12, abs=1e-12)
             assert infos[a] is not prev_infos.get(a)
         prev_infos = infos
@@ -180,8 +180,9 @@ def test_agent_terminated_mid_episode_and_others_continue():
         if hit:
             dead = hit[0]
             assert infos[dead]["crashed"] and infos[dead]["collision"]
-            assert rewards[dead] <= infos[dead]["reward_terms"]["collision"] + 1e-9 + sum(
-                v for k, v in infos[dead]["reward_terms"].items() if k != "collision")
+            assert infos[dead]["reward_terms"]["crash"] == -50.0 * (30 - env.steps)  # the decisions it will miss
+            assert infos[dead]["reward_terms"]["collision"] == -10.0
+            assert all(infos[a]["reward_terms"]["crash"] == 0.0 for a in live if a != dead)
             break
     assert dead is not None
     assert dead not in env.agents and len(env.agents) == 3

@@ -92,3 +92,27 @@ def test_reference_controllers_follow_the_protocol():
         assert set(acts) == set(obs)
         env.step(acts)
     env.close()
+
+
+def test_exported_actor_matches_eager(tmp_path):
+    from policies.export import DeterministicActor, export_torchscript
+
+    venv = make_formation_vec_env(1, seed=0, **{**EASY, "sensing": "analytic"})
+    model = MAPPO(venv, seed=0, n_steps=16, batch_size=48, n_epochs=1)
+    venv.close()
+    export_torchscript(model.policy, tmp_path / "actor.pt")
+    loaded = torch.jit.load(str(tmp_path / "actor.pt"))
+    env = FormationTrackingEnv(**{**EASY, "sensing": "analytic", "obstacles": "high", "num_uavs": 5})
+    obs, _ = env.reset(seed=3)
+    agents = list(obs)
+    inputs = [torch.as_tensor(np.stack([obs[a][k] for a in agents])) for k in ("self", "voxels", "nodes", "edges", "mask")]
+    with torch.no_grad():
+        k_e, r_e = DeterministicActor(model.policy).eval()(*inputs)
+        k_t, r_t = loaded(*inputs)
+    torch.testing.assert_close(k_t, k_e)
+    torch.testing.assert_close(r_t, r_e, rtol=1e-5, atol=1e-6)
+    # and it is the controller's deterministic action
+    acts = PolicyController(model.policy).act(obs)
+    assert [acts[a]["primitive"] for a in agents] == k_e.tolist()
+    np.testing.assert_allclose(np.stack([acts[a]["refine"] for a in agents]), np.clip(r_e.numpy(), -1, 1), rtol=1e-5, atol=1e-6)
+    env.close()

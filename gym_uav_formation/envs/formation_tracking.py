@@ -83,7 +83,9 @@ class FormationTrackingEnv(ParallelEnv):
     the executed part of the planned quintic (``reward_sample="planned"``) or the flown states
     (``"flown"``): the formation error ``r_f`` and tracking ``r_t`` are team terms shared by every
     agent; the obstacle ``r_o`` and smoothness ``r_s`` terms are individual. Each UAV in contact with
-    an obstacle or another UAV during the step also gets ``-collision_penalty``. ``info[agent]
+    an obstacle or another UAV during the step also gets ``-collision_penalty``, and a UAV that is
+    terminated pays ``crash_penalty`` for every decision left in the episode (all eq. 8 terms are
+    costs, so without it ending early would pay). ``info[agent]
     ["reward_terms"]`` holds every weighted term; they sum to the reward.
 
     ## Starting State
@@ -136,6 +138,7 @@ class FormationTrackingEnv(ParallelEnv):
         reward: RewardConfig = RewardConfig(),
         reward_sample: str = "planned",
         collision_penalty: float = 10.0,
+        crash_penalty: float = 50.0,
         collision_terminates: bool = False,
         start_jitter: float = 0.2,
         min_altitude: float = 0.1,
@@ -170,6 +173,7 @@ class FormationTrackingEnv(ParallelEnv):
             reward: eq. 8 weights and sampling step.
             reward_sample: ``"planned"`` or ``"flown"``.
             collision_penalty: per-step penalty of a UAV in contact with an obstacle or UAV.
+            crash_penalty: a terminated UAV pays this for every decision left in the episode.
             collision_terminates: whether such a contact terminates that UAV.
             start_jitter: uniform start offset around each slot (m).
             min_altitude, max_altitude, bounds_margin: termination limits (m).
@@ -198,8 +202,8 @@ class FormationTrackingEnv(ParallelEnv):
         for name, value in (("decision_period", decision_period), ("formation_spacing", formation_spacing)):
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be positive, got {value}")
-        if measurement_noise < 0 or start_jitter < 0 or collision_penalty < 0:
-            raise ValueError("measurement_noise, start_jitter and collision_penalty must be >= 0")
+        if measurement_noise < 0 or start_jitter < 0 or collision_penalty < 0 or crash_penalty < 0:
+            raise ValueError("measurement_noise, start_jitter, collision_penalty and crash_penalty must be >= 0")
         max_steps = max_steps if max_cycles is None else max_cycles
         if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
             raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
@@ -229,6 +233,7 @@ class FormationTrackingEnv(ParallelEnv):
         self.measurement_noise = float(measurement_noise)
         self.reward_config = RewardConfig(**{**reward.to_dict(), "sample": reward_sample})
         self.collision_penalty, self.collision_terminates = float(collision_penalty), bool(collision_terminates)
+        self.crash_penalty = float(crash_penalty)
         self.start_jitter = float(start_jitter)
         self.min_altitude, self.max_altitude, self.bounds_margin = float(min_altitude), float(max_altitude), float(bounds_margin)
         self.library = PrimitiveLibrary()
@@ -401,6 +406,11 @@ class FormationTrackingEnv(ParallelEnv):
         crashed = self._crashed(state) | (contact_hit if self.collision_terminates else False)
         newly_dead = crashed & self.alive
         truncate = self.steps >= self.max_steps or self.time >= self.target.duration - 1e-9
+        # every step costs something (eq. 8 has no positive term), so a crash must cost more than
+        # flying on: it pays crash_penalty for each decision left in the episode
+        left = min(self.max_steps, int(np.ceil(self.target.duration / self.decision_period - 1e-9))) - self.steps
+        terms["crash"] = -self.crash_penalty * max(left, 0) * newly_dead.astype(float)
+        rewards = rewards + terms["crash"]
         live = list(self.agents)
         terminations = {a: bool(newly_dead[self.agent_index[a]]) for a in live}
         truncations = {a: bool(truncate) for a in live}
