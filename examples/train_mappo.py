@@ -22,6 +22,7 @@ import torch
 from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.logger import configure
 
+from gym_uav_formation.rewards import RewardConfig
 from policies.mappo import MAPPO
 from policies.vec_env import make_formation_vec_env
 
@@ -34,14 +35,15 @@ class Config:
     timesteps: int = 500_000  # agent-steps
     n_envs: int = 2  # environment copies, each in its own subprocess when > 1
     n_steps: int = 128  # rollout length per slot
-    batch_size: int = 512
-    n_epochs: int = 4
+    batch_size: int = 256
+    n_epochs: int = 10
     learning_rate: float = 3e-4
     seed: int = 0
     out: str = "runs/mappo"
     resume: str = ""
     checkpoint_every: int = 50_000  # agent-steps
     torch_threads: int = 1
+    lambda_s: float = 1e-4  # smoothness weight; the paper's 0.1 makes the snap cost swamp everything (README)
 
 
 def parse() -> Config:
@@ -53,7 +55,7 @@ def parse() -> Config:
 
 def make_env(cfg: Config):
     return make_formation_vec_env(cfg.n_envs, subprocess=cfg.n_envs > 1, seed=cfg.seed, scenario=cfg.scenario,
-                                  num_uavs=cfg.num_uavs, dynamics=cfg.dynamics)
+                                  num_uavs=cfg.num_uavs, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s))
 
 
 def plot_curve(progress_csv: Path, out_png: Path) -> None:

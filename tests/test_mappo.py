@@ -116,3 +116,11 @@ def test_exported_actor_matches_eager(tmp_path):
     assert [acts[a]["primitive"] for a in agents] == k_e.tolist()
     np.testing.assert_allclose(np.stack([acts[a]["refine"] for a in agents]), np.clip(r_e.numpy(), -1, 1), rtol=1e-5, atol=1e-6)
     env.close()
+
+
+def test_load_pretrained_names_the_missing_file(monkeypatch, tmp_path):
+    import policies.controllers as controllers
+
+    monkeypatch.setattr(controllers, "PRETRAINED", tmp_path / "missing.zip")
+    with pytest.raises(FileNotFoundError, match="missing.zip"):
+        controllers.load_pretrained()
