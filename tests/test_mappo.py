@@ -124,3 +124,12 @@ def test_load_pretrained_names_the_missing_file(monkeypatch, tmp_path):
     monkeypatch.setattr(controllers, "PRETRAINED", tmp_path / "missing.zip")
     with pytest.raises(FileNotFoundError, match="missing.zip"):
         controllers.load_pretrained()
+
+
+def test_shipped_policy_runs_the_demo(tmp_path):
+    from gym_uav_formation.policy_demo import pretrained_available, run_policy_demo
+
+    assert pretrained_available()
+    metrics = run_policy_demo(out=str(tmp_path), max_steps=3, verbose=False)
+    assert metrics["duration_s"] == pytest.approx(1.5)
+    assert (tmp_path / "policy_episode.mp4").stat().st_size > 0 and (tmp_path / "policy_episode_topdown.png").is_file()
