@@ -13,14 +13,14 @@ from typing import Any, Optional
 import numpy as np
 import torch
 
+from gym_uav_formation.envs.wrappers import decode_flat_actions
 from gym_uav_formation.planning import PrimitiveLibrary
 
 ActionDict = dict[str, dict[str, Any]]
 
 
 def _flat_to_dict(agents: list[str], flat: np.ndarray, n_primitives: int = 15) -> ActionDict:
-    prim = np.clip(np.rint(flat[:, 0]), 0, n_primitives - 1).astype(np.int64)
-    refine = np.clip(flat[:, 1:], -1.0, 1.0).astype(np.float32)
+    prim, refine = decode_flat_actions(flat, n_primitives)
     return {a: {"primitive": int(prim[i]), "refine": refine[i]} for i, a in enumerate(agents)}
 
 

@@ -11,6 +11,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from gym_uav_formation.distance import signed_distance
 from gym_uav_formation.estimation import TargetEstimator
 from gym_uav_formation.formation import FormationSchedule, conflict_intensity, formation_error_and_gradient, formation_error_percent
 from gym_uav_formation.metrics import EpisodeRecord, compute_metrics
@@ -549,7 +550,8 @@ class FormationTrackingEnv(ParallelEnv):
             d = np.linalg.norm(pos[:, None] - pos[None], axis=-1) + np.diag(np.full(len(pos), np.inf))
             out["min_uav_distance_m"] = float(d.min())
         if len(self.world.obstacles):
-            out["min_obstacle_distance_m"] = float(self.world.obstacles.horizontal_clearance(pos).min())
+            # the episode metric's definition: cylinder ESDF, ground excluded
+            out["min_obstacle_distance_m"] = float(signed_distance(pos, self.world.obstacles, ground=False).min())
         return out
 
     def episode_metrics(self) -> dict:

@@ -7,6 +7,13 @@ import numpy as np
 from gymnasium import spaces
 
 
+def decode_flat_actions(flat: np.ndarray, n_primitives: int) -> tuple[np.ndarray, np.ndarray]:
+    """Flat (..., 10) actions -> primitive indices (...,) int64 (rounded, clipped) and refinements (..., 9) float32 (clipped)."""
+    flat = np.asarray(flat, dtype=np.float64)
+    prim = np.clip(np.rint(flat[..., 0]), 0, n_primitives - 1).astype(np.int64)
+    return prim, np.clip(flat[..., 1:], -1.0, 1.0).astype(np.float32)
+
+
 class FlatActionWrapper(gymnasium.ActionWrapper):
     """Expose the swarm action as one ``Box`` of shape (N, 10): ``[primitive_index, refine (9)]`` per UAV.
 
@@ -30,5 +37,5 @@ class FlatActionWrapper(gymnasium.ActionWrapper):
             raise ValueError(f"flat action must have shape {self.action_space.shape}, got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError("flat action contains NaN or inf")
-        prim = np.clip(np.rint(a[:, 0]), 0, self.n_primitives - 1).astype(np.int64)
-        return {"primitive": prim, "refine": np.clip(a[:, 1:], -1.0, 1.0).astype(np.float32)}
+        prim, refine = decode_flat_actions(a, self.n_primitives)
+        return {"primitive": prim, "refine": refine}
