@@ -436,6 +436,15 @@ class FormationTrackingEnv(ParallelEnv):
         return obs, reward_dict, terminations, truncations, infos
 
     # ------------------------------------------------------------------ pieces of a step
+    def headings(self) -> np.ndarray:
+        """(N,) heading-frame yaw of every UAV [rad]: the frame of its observation and action."""
+        return self._headings(self.world.state)
+
+    @property
+    def last_acceleration(self) -> np.ndarray:
+        """(N, 3) reference acceleration at the end of the last step: the next plan starts from it."""
+        return self._acc.copy()
+
     def _headings(self, s) -> np.ndarray:
         cfg = self.sensor.config if self.sensor is not None else SensorConfig()
         return sensor_heading(s.vel, yaw_of(s.rotation), cfg.heading_speed_threshold)

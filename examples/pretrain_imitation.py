@@ -1,0 +1,101 @@
+"""Warm-start the graph MAPPO policy by imitating a classical expert (DAgger + behaviour cloning).
+
+    python examples/pretrain_imitation.py --expert iapf --episodes 12 --rounds 3 --out runs/bc
+    python examples/train_mappo.py --resume runs/bc/final.zip ...   # optional PPO fine-tuning
+
+Round 0 flies the expert only; each later round flies the current student (the expert acts with
+probability ``beta``, halved every round) and labels every visited state with the expert's action.
+After each round the policy is re-fitted on everything collected so far. The expert reads the
+obstacle map; the student only gets its own observation (voxels, graph, self state).
+Writes <out>/final.zip (a MAPPO checkpoint), <out>/bc_log.json and <out>/config.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gym_uav_formation.baselines import IAPFController, VRBController
+from gym_uav_formation.rewards import RewardConfig
+from policies.controllers import PolicyController
+from policies.imitation import Dataset, behaviour_clone, collect
+from policies.mappo import MAPPO
+from policies.vec_env import make_formation_vec_env
+
+EXPERTS = {"iapf": IAPFController, "vrb": VRBController}
+
+
+@dataclass
+class Config:
+    scenario: str = "paper-medium"
+    num_uavs: int = 6
+    dynamics: str = "kinematic"
+    expert: str = "iapf"
+    episodes: int = 12  # per round
+    rounds: int = 3  # round 0 = expert only, then DAgger rounds
+    beta: float = 0.5  # expert probability in round 1, halved every later round
+    epochs: int = 4  # behaviour-cloning epochs after each round
+    batch_size: int = 256
+    learning_rate: float = 3e-4
+    seed: int = 1000  # episode seeds start here (evaluation uses 0-9)
+    out: str = "runs/bc"
+    torch_threads: int = 2
+    lambda_s: float = 1e-4  # the same reward as examples/train_mappo.py, for the value targets
+    init: str = ""  # start from this checkpoint instead of a fresh policy
+
+
+def parse() -> Config:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    for name, value in asdict(Config()).items():
+        ap.add_argument("--" + name.replace("_", "-"), type=type(value), default=value)
+    cfg = Config(**vars(ap.parse_args()))
+    if cfg.expert not in EXPERTS:
+        ap.error(f"--expert must be one of {sorted(EXPERTS)}")
+    return cfg
+
+
+def env_kwargs(cfg: Config) -> dict:
+    return dict(scenario=cfg.scenario, num_uavs=cfg.num_uavs, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s))
+
+
+def main(cfg: Config) -> Path:
+    torch.set_num_threads(cfg.torch_threads)
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
+    venv = make_formation_vec_env(1, seed=cfg.seed, **env_kwargs(cfg))  # gives the model its spaces
+    model = MAPPO.load(cfg.init, env=venv, device="cpu") if cfg.init else MAPPO(venv, seed=cfg.seed, device="cpu")
+    data, log = Dataset(), []
+    t0 = time.time()
+    for rnd in range(cfg.rounds):
+        seeds = range(cfg.seed + rnd * cfg.episodes, cfg.seed + (rnd + 1) * cfg.episodes)
+        beta = 1.0 if rnd == 0 else cfg.beta / 2 ** (rnd - 1)
+        student = None if rnd == 0 else PolicyController(model.policy)
+
+        def progress(seed: int, metrics: dict) -> None:
+            keys = ("tracking_error_m", "collision_rate_pct", "formation_error_pct")
+            print(f"round {rnd} seed {seed}: " + ", ".join(f"{k} {metrics.get(k, float('nan')):.3g}" for k in keys), flush=True)
+
+        collect(env_kwargs(cfg), EXPERTS[cfg.expert], seeds, student=student, beta=beta, rng_seed=cfg.seed + rnd,
+                dataset=data, progress=progress)
+        print(f"round {rnd}: {len(data)} samples after {time.time() - t0:.0f} s; fitting", flush=True)
+        hist = behaviour_clone(model.policy, data, epochs=cfg.epochs, batch_size=cfg.batch_size,
+                               learning_rate=cfg.learning_rate, seed=cfg.seed + rnd,
+                               log=lambda e, row: print(f"  epoch {e}: " + ", ".join(f"{k} {v:.4g}" for k, v in row.items()), flush=True))
+        log.append({"round": rnd, "beta": beta, "samples": len(data), "epochs": hist, "elapsed_s": time.time() - t0})
+        model.save(out / f"round{rnd}.zip")
+        (out / "bc_log.json").write_text(json.dumps(log, indent=1))
+    model.save(out / "final.zip")
+    venv.close()
+    print(f"wrote {out}/final.zip after {time.time() - t0:.0f} s")
+    return out / "final.zip"
+
+
+if __name__ == "__main__":
+    main(parse())

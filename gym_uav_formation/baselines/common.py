@@ -1,0 +1,144 @@
+"""Shared pieces of the classical baselines: the map from a desired motion to the env's action.
+
+Every baseline computes, per UAV, a *goal*: where it wants to be one decision from now and with
+which velocity (world frame). :class:`PrimitiveMapper` turns that into the policy's action space
+(a primitive index and its 9-number refinement) by search: for each UAV it plans candidate
+refinements of all 15 primitives with the env's own planner (angles pointed at the goal, a few
+distances, terminal velocity = the goal velocity or zero) and keeps the one whose reference after
+``decision_period`` lands closest to the goal. So every method flies through the same planner,
+physics and controller as the learned policy, and none gets a finer action than it has.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from gym_uav_formation.distance import signed_distance
+from gym_uav_formation.planning import PrimitiveLibrary, RefinementBounds, plan_primitives
+from gym_uav_formation.planning.feasibility import resolve_limits
+
+ActionDict = dict[str, dict[str, Any]]
+
+
+def to_heading_frame(vectors: np.ndarray, heading: np.ndarray) -> np.ndarray:
+    """World-frame vectors (N, 3) into each UAV's heading frame (yaw ``heading`` (N,) [rad])."""
+    c, s = np.cos(heading), np.sin(heading)
+    out = np.array(vectors, dtype=float, copy=True)
+    out[:, 0] = c * vectors[:, 0] + s * vectors[:, 1]
+    out[:, 1] = -s * vectors[:, 0] + c * vectors[:, 1]
+    return out
+
+
+class PrimitiveMapper:
+    """Nearest primitive-plus-refinement to a desired (position, velocity) one decision ahead.
+
+    Args:
+        env: the :class:`~gym_uav_formation.envs.FormationTrackingEnv` whose planner is used.
+        distance_levels: refinement values ``u0`` of the planning distance tried per primitive.
+        velocity_scales: multiples of the goal velocity tried as terminal velocity.
+        velocity_weight: weight [s^2] of the velocity miss against the position miss (m^2).
+        obstacle_margin: if set [m], candidates whose reference passes within this clearance of a
+            cylinder (or of the ground) during the next ``check_horizon`` seconds pay
+            ``safety_weight * sum(overlap^2)``; ``None`` maps motion only (a naive method).
+        neighbour_margin: the same against the other UAVs, extrapolated at constant velocity.
+        safety_weight: weight of those overlaps [1/m^2 per m^2].
+        check_horizon: how far along each candidate the clearance is checked [s].
+    """
+
+    def __init__(self, env, distance_levels: Sequence[float] = (-1.0, -0.5, 0.0, 0.5, 1.0),
+                 velocity_scales: Sequence[float] = (1.0, 0.0), velocity_weight: float = 0.1,
+                 obstacle_margin: Optional[float] = None, neighbour_margin: Optional[float] = None,
+                 safety_weight: float = 100.0, check_horizon: float = 1.0) -> None:
+        self.env = env
+        self.library: PrimitiveLibrary = env.library
+        self.limits = resolve_limits(env.world.params)
+        self.bounds = RefinementBounds.from_params(library=self.library, limits=self.limits)
+        self.distance_levels = np.asarray(distance_levels, dtype=float)
+        self.velocity_scales = np.asarray(velocity_scales, dtype=float)
+        self.velocity_weight = float(velocity_weight)
+        self.obstacle_margin, self.neighbour_margin = obstacle_margin, neighbour_margin
+        self.safety_weight, self.check_horizon = float(safety_weight), float(check_horizon)
+        elev, azim = self.library.angles(np.arange(self.library.n_primitives))
+        self._elev, self._azim = elev, azim
+
+    def candidates(self, direction_h: np.ndarray, goal_vel_h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Candidate (index (N, C), refine (N, C, 9)) aimed along heading-frame ``direction_h`` (N, 3)."""
+        n = len(direction_h)
+        k = self.library.n_primitives
+        az = np.arctan2(direction_h[:, 1], direction_h[:, 0])
+        el = np.arctan2(direction_h[:, 2], np.linalg.norm(direction_h[:, :2], axis=1))
+        u_az = np.clip((az[:, None] - self._azim[None]) / max(self.bounds.delta_phi, 1e-9), -1, 1)  # (N, K)
+        u_el = np.clip((el[:, None] - self._elev[None]) / max(self.bounds.delta_theta, 1e-9), -1, 1)
+        nd, nv = len(self.distance_levels), len(self.velocity_scales)
+        refine = np.zeros((n, k, nd, nv, 9))
+        refine[..., 0] = self.distance_levels[None, None, :, None]
+        refine[..., 1] = u_el[:, :, None, None]
+        refine[..., 2] = u_az[:, :, None, None]
+        vel = goal_vel_h[:, None, None, None, :] * self.velocity_scales[None, None, None, :, None] / self.bounds.max_speed
+        norm = np.linalg.norm(vel, axis=-1, keepdims=True)
+        refine[..., 3:6] = vel / np.maximum(norm, 1.0)
+        index = np.broadcast_to(np.arange(k)[None, :, None, None], (n, k, nd, nv))
+        return index.reshape(n, -1), refine.reshape(n, -1, 9)
+
+    def __call__(self, goal_pos: np.ndarray, goal_vel: np.ndarray,
+                 live: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray]:
+        """Actions (index (N,), refine (N, 9)) of all UAVs for world-frame goals (N, 3) one decision ahead."""
+        env = self.env
+        s = env.world.state
+        n = env.num_uavs
+        goal_pos, goal_vel = np.asarray(goal_pos, float), np.asarray(goal_vel, float)
+        if goal_pos.shape != (n, 3) or goal_vel.shape != (n, 3):
+            raise ValueError(f"goals must have shape ({n}, 3), got {goal_pos.shape} and {goal_vel.shape}")
+        if not (np.isfinite(goal_pos).all() and np.isfinite(goal_vel).all()):
+            raise ValueError("goal positions or velocities contain NaN or inf")
+        heading = env.headings()
+        direction = to_heading_frame(goal_pos - s.pos, heading)
+        index, refine = self.candidates(direction, to_heading_frame(goal_vel, heading))
+        c = index.shape[1]
+        rep = lambda x: np.repeat(x, c, axis=0)  # noqa: E731
+        traj = plan_primitives(rep(s.pos), rep(s.vel), rep(env.last_acceleration), index.reshape(-1),
+                               refine.reshape(-1, 9), rep(heading), self.limits, library=self.library, bounds=self.bounds)
+        dt = env.decision_period
+        p = traj.evaluate(dt, order=0).reshape(n, c, 3)
+        v = traj.evaluate(dt, order=1).reshape(n, c, 3)
+        cost = np.sum((p - goal_pos[:, None]) ** 2, -1) + self.velocity_weight * np.sum((v - goal_vel[:, None]) ** 2, -1)
+        if self.obstacle_margin is not None or self.neighbour_margin is not None:
+            cost = cost + self.safety_weight * self._overlap(traj, s.pos, s.vel, n, c)
+        best = np.argmin(cost, axis=1)
+        rows = np.arange(n)
+        return index[rows, best].astype(np.int64), refine[rows, best].astype(np.float32)
+
+
+    def _overlap(self, traj, pos: np.ndarray, vel: np.ndarray, n: int, c: int) -> np.ndarray:
+        """Summed squared clearance violations (N, C) along each candidate's next ``check_horizon`` s."""
+        times = np.linspace(self.check_horizon / 8, self.check_horizon, 8)
+        pts = traj.evaluate(times, order=0).reshape(len(times), n, c, 3)
+        out = np.zeros((n, c))
+        if self.obstacle_margin is not None:
+            m = self.obstacle_margin
+            d = signed_distance(pts.reshape(-1, 3), self.env.world.obstacles, ground=True, cull=m).reshape(len(times), n, c)
+            out += (np.maximum(m - d, 0.0) ** 2).sum(axis=0)
+        if self.neighbour_margin is not None and n > 1:
+            m = self.neighbour_margin
+            others = pos[None] + times[:, None, None] * vel[None]  # (T, N, 3) constant-velocity guess
+            gap = np.linalg.norm(pts[:, :, :, None, :] - others[:, None, None, :, :], axis=-1)  # (T, N, C, N)
+            alive = self.env.alive
+            gap[:, np.arange(n), :, np.arange(n)] = np.inf
+            gap[..., ~alive] = np.inf
+            out += (np.maximum(m - gap, 0.0) ** 2).sum(axis=(0, 3))
+        return out
+
+
+def actions_for(agents: Sequence[str], env, index: np.ndarray, refine: np.ndarray) -> ActionDict:
+    """The action dict of ``agents`` from per-UAV arrays indexed like ``env.possible_agents``."""
+    return {a: {"primitive": int(index[env.agent_index[a]]), "refine": refine[env.agent_index[a]].copy()} for a in agents}
+
+
+def require_env(env_info: Optional[dict], name: str):
+    """The env from ``reset(env_info)``: the classical baselines read its map and formation template."""
+    if not env_info or "env" not in env_info:
+        raise ValueError(f"{name} needs reset(env_info) with env_info['env'] = the FormationTrackingEnv "
+                         "(it uses the obstacle map and the formation template)")
+    return env_info["env"]
