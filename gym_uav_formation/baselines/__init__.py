@@ -1,0 +1,16 @@
+"""Non-learned controllers behind the controller protocol (:mod:`gym_uav_formation.controllers`).
+
+Pure numpy (no torch). :mod:`.reference` holds the naive references (random, fly-at-target);
+:mod:`.iapf`, :mod:`.vrb` and :mod:`.leader` the classical formation baselines of the paper's
+Table I, which share :class:`~gym_uav_formation.baselines.common.PrimitiveMapper` to fly through
+the same action space as the learned policy.
+"""
+
+from gym_uav_formation.baselines.common import PrimitiveMapper
+from gym_uav_formation.baselines.iapf import IAPFController
+from gym_uav_formation.baselines.leader import LeaderFollowerController
+from gym_uav_formation.baselines.reference import FlyAtTargetController, RandomController
+from gym_uav_formation.baselines.vrb import VRBController
+
+__all__ = ["RandomController", "FlyAtTargetController", "IAPFController", "VRBController", "LeaderFollowerController",
+           "PrimitiveMapper"]
