@@ -44,6 +44,7 @@ class Config:
     checkpoint_every: int = 50_000  # agent-steps
     torch_threads: int = 1
     lambda_s: float = 1e-4  # smoothness weight; the paper's 0.1 makes the snap cost swamp everything (README)
+    ent_coef: float = 0.01
 
 
 def parse() -> Config:
@@ -85,16 +86,17 @@ def main(cfg: Config) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
     env = make_env(cfg)
-    if cfg.resume:
-        model = MAPPO.load(cfg.resume, env=env, device="cpu")
+    hyper = dict(n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs, learning_rate=cfg.learning_rate,
+                 ent_coef=cfg.ent_coef, seed=cfg.seed)
+    if cfg.resume:  # the command line, not the checkpoint, sets the hyperparameters of the continued run
+        model = MAPPO.load(cfg.resume, env=env, device="cpu", **hyper)
     else:
-        model = MAPPO(env, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
-                      learning_rate=cfg.learning_rate, seed=cfg.seed, device="cpu", verbose=1)
+        model = MAPPO(env, device="cpu", verbose=1, **hyper)
     model.set_logger(configure(str(out), ["stdout", "csv"]))
     every = max(1, cfg.checkpoint_every // env.num_envs)
     t0 = time.time()
     model.learn(cfg.timesteps, callback=CheckpointCallback(every, str(out / "checkpoints"), name_prefix="mappo"),
-                reset_num_timesteps=not cfg.resume)
+                reset_num_timesteps=True)
     model.save(out / "final.zip")
     plot_curve(out / "progress.csv", out / "training_curve.png")
     print(f"trained {cfg.timesteps} agent-steps in {time.time() - t0:.0f} s; wrote {out}/final.zip and training_curve.png")

@@ -1,4 +1,7 @@
-"""Controllers with the ``act(observations) -> actions`` protocol: the trained policy and two references.
+"""Controllers with the ``act(observations) -> actions`` protocol: the trained policy and SB3 models.
+
+The two numpy references, :class:`RandomController` and :class:`FlyAtTargetController`, live in
+:mod:`gym_uav_formation.baselines.reference` and are re-exported here.
 
 ``act`` maps a PettingZoo observation dict ``{agent: obs}`` to the action dict for every agent in
 it, for any number of agents. The trained policy's actor reads only the local observation (the
@@ -13,8 +16,8 @@ from typing import Any, Optional
 import numpy as np
 import torch
 
+from gym_uav_formation.baselines.reference import FlyAtTargetController, RandomController  # noqa: F401 (re-export)
 from gym_uav_formation.envs.wrappers import decode_flat_actions
-from gym_uav_formation.planning import PrimitiveLibrary
 
 ActionDict = dict[str, dict[str, Any]]
 
@@ -70,46 +73,60 @@ def load_pretrained(deterministic: bool = True) -> PolicyController:
     return load_policy(PRETRAINED, deterministic)
 
 
-class RandomController:
-    """Uniform random primitive and refinement (seeded)."""
+class SB3Controller:
+    """Any stable-baselines3 model with flat ``[primitive_index, refine (9)]`` actions behind the ``act`` protocol.
 
-    def __init__(self, seed: int = 0, n_primitives: int = 15) -> None:
-        self.seed, self.n_primitives = seed, n_primitives
-        self.reset()
+    Two observation layouts are recognised from ``model.observation_space``:
 
-    def reset(self, env_info: Optional[dict] = None) -> None:
-        self.rng = np.random.default_rng(self.seed)
+    - *per agent* (one slot per agent, :class:`policies.vec_env.PettingZooVecEnv`): the agents'
+      observation dicts are stacked into a batch, actions come back ``(n_agents, 10)``; a ``"state"``
+      key (centralized critic input) is filled from ``env.state()`` of the env given to :meth:`reset`;
+    - *whole swarm* (:class:`~gym_uav_formation.envs.FormationTrackingGymEnv` under
+      :class:`~gym_uav_formation.envs.FlatActionWrapper`): entries stacked on a leading axis of all
+      ``num_uavs`` slots (zeros for terminated UAVs), actions ``(num_uavs, 10)``.
 
-    def act(self, observations: dict) -> ActionDict:
-        return {a: {"primitive": int(self.rng.integers(self.n_primitives)),
-                    "refine": self.rng.uniform(-1, 1, 9).astype(np.float32)} for a in observations}
-
-
-class FlyAtTargetController:
-    """Straight at the estimated target: the primitive nearest its direction, arriving with its velocity.
-
-    Uses only the agent's own observation (``p_i0`` and ``v_i0`` in the heading frame) and no
-    formation or obstacle information: the naive reference a learned policy must beat.
+    Actions are decoded with :func:`~gym_uav_formation.envs.wrappers.decode_flat_actions` (index
+    rounded and clipped, refinement clipped), as the wrapper and the vec env do.
     """
 
-    def __init__(self, library: Optional[PrimitiveLibrary] = None, max_speed: float = 3.75) -> None:
-        self.library = library or PrimitiveLibrary()
-        ends = self.library.local_endpoints()
-        self.directions = ends / np.linalg.norm(ends, axis=1, keepdims=True)
-        self.max_speed = max_speed
+    def __init__(self, model, deterministic: bool = True, n_primitives: int = 15) -> None:
+        self.model, self.deterministic, self.n_primitives = model, deterministic, n_primitives
+        self.keys = list(model.observation_space.spaces)
+        self.env = None
 
     def reset(self, env_info: Optional[dict] = None) -> None:
-        pass
+        self.env = (env_info or {}).get("env")
 
-    def act(self, observations: dict) -> ActionDict:
-        out = {}
-        for a, o in observations.items():
-            s = o["self"]
-            v, p_to_target, v_rel = s[0:3], s[3:6], s[6:9]
-            d = float(np.linalg.norm(p_to_target))
-            k = int(np.argmax(self.directions @ (p_to_target / max(d, 1e-9))))
-            refine = np.zeros(9, np.float32)
-            refine[0] = np.clip((d - self.library.radius) / (0.5 * self.library.radius), -1, 1)
-            refine[3:6] = np.clip((v - v_rel) / self.max_speed, -1, 1)  # the target's velocity
-            out[a] = {"primitive": k, "refine": refine}
-        return out
+    def _swarm_layout(self, sample: dict) -> bool:
+        key = next(k for k in self.keys if k in sample)
+        return self.model.observation_space[key].shape != np.shape(sample[key])
+
+    def _state(self) -> np.ndarray:
+        if self.env is None:
+            raise ValueError("this SB3 model reads the global 'state': call reset(env_info) with env_info['env']")
+        return np.asarray(self.env.state(), dtype=np.float32)
+
+    def act(self, observations: dict[str, dict[str, np.ndarray]]) -> ActionDict:
+        agents = list(observations)
+        if not agents:
+            return {}
+        first = observations[agents[0]]
+        if self._swarm_layout(first):
+            if self.env is None:
+                raise ValueError("a whole-swarm SB3 model needs reset(env_info) with env_info['env'] to place the agents")
+            index = self.env.agent_index
+            obs = {k: np.zeros(self.model.observation_space[k].shape, np.float32) for k in self.keys}
+            for a in agents:
+                for k in self.keys:
+                    obs[k][index[a]] = observations[a][k]
+            flat, _ = self.model.predict(obs, deterministic=self.deterministic)
+            prim, refine = decode_flat_actions(np.asarray(flat).reshape(-1, 10), self.n_primitives)
+            return {a: {"primitive": int(prim[index[a]]), "refine": refine[index[a]]} for a in agents}
+        batch = {}
+        for k in self.keys:
+            if k == "state" and k not in first:
+                batch[k] = np.repeat(self._state()[None], len(agents), axis=0)
+            else:
+                batch[k] = np.stack([observations[a][k] for a in agents]).astype(np.float32)
+        flat, _ = self.model.predict(batch, deterministic=self.deterministic)
+        return _flat_to_dict(agents, np.asarray(flat).reshape(len(agents), -1), self.n_primitives)

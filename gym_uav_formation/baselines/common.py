@@ -45,12 +45,17 @@ class PrimitiveMapper:
         neighbour_margin: the same against the other UAVs, extrapolated at constant velocity.
         safety_weight: weight of those overlaps [1/m^2 per m^2].
         check_horizon: how far along each candidate the clearance is checked [s].
+        primitives: ``"nearest"`` searches the refinements of the primitive whose cell holds the goal
+            direction, plus its neighbour cells (``"neighbours"``), or of all of them (``"all"``).
     """
 
     def __init__(self, env, distance_levels: Sequence[float] = (-1.0, -0.5, 0.0, 0.5, 1.0),
                  velocity_scales: Sequence[float] = (1.0, 0.0), velocity_weight: float = 0.1,
                  obstacle_margin: Optional[float] = None, neighbour_margin: Optional[float] = None,
-                 safety_weight: float = 100.0, check_horizon: float = 1.0) -> None:
+                 safety_weight: float = 100.0, check_horizon: float = 1.0, primitives: str = "all") -> None:
+        if primitives not in ("all", "nearest", "neighbours"):
+            raise ValueError(f"primitives must be 'all', 'nearest' or 'neighbours', got {primitives!r}")
+        self.primitives = primitives
         self.env = env
         self.library: PrimitiveLibrary = env.library
         self.limits = resolve_limits(env.world.params)
@@ -80,6 +85,15 @@ class PrimitiveMapper:
         norm = np.linalg.norm(vel, axis=-1, keepdims=True)
         refine[..., 3:6] = vel / np.maximum(norm, 1.0)
         index = np.broadcast_to(np.arange(k)[None, :, None, None], (n, k, nd, nv))
+        if self.primitives != "all":
+            # angular miss of each cell: how far the offsets had to be clipped
+            miss = np.abs((az[:, None] - self._azim[None]) / max(self.bounds.delta_phi, 1e-9) - u_az) \
+                + np.abs((el[:, None] - self._elev[None]) / max(self.bounds.delta_theta, 1e-9) - u_el) \
+                + 1e-3 * (np.abs(u_az) + np.abs(u_el))
+            width = 1 if self.primitives == "nearest" else 3
+            keep = np.argsort(miss, axis=1, kind="stable")[:, :width]  # (N, width)
+            rows = np.arange(n)[:, None]
+            return (index[rows, keep].reshape(n, -1), refine[rows, keep].reshape(n, -1, 9))
         return index.reshape(n, -1), refine.reshape(n, -1, 9)
 
     def __call__(self, goal_pos: np.ndarray, goal_vel: np.ndarray,

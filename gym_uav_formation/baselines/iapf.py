@@ -39,6 +39,7 @@ class IAPFController:
         escape_speed: tangential escape speed [m/s].
         obstacle_margin, neighbour_margin: clearances [m] the primitive choice keeps from cylinders and
             UAVs (see :class:`PrimitiveMapper`); ``None`` turns that check off.
+        primitives: which primitives the mapper searches (``"all"``, ``"neighbours"``, ``"nearest"``).
     """
 
     name = "iapf"
@@ -46,7 +47,9 @@ class IAPFController:
     def __init__(self, attraction: float = 1.2, repulsion: float = 1.5, influence: float = 2.0,
                  neighbour_gain: float = 2.0, safe_distance: float = 1.2, max_speed: float = 3.5,
                  stuck_speed: float = 0.3, stuck_distance: float = 1.0, escape_speed: float = 1.5,
-                 obstacle_margin: Optional[float] = 0.4, neighbour_margin: Optional[float] = 0.5) -> None:
+                 obstacle_margin: Optional[float] = 0.4, neighbour_margin: Optional[float] = 0.5,
+                 primitives: str = "all") -> None:
+        self.primitives = primitives
         self.attraction, self.repulsion, self.influence = attraction, repulsion, influence
         self.neighbour_gain, self.safe_distance, self.max_speed = neighbour_gain, safe_distance, max_speed
         self.stuck_speed, self.stuck_distance, self.escape_speed = stuck_speed, stuck_distance, escape_speed
@@ -56,7 +59,7 @@ class IAPFController:
     def reset(self, env_info: Optional[dict] = None) -> None:
         self.env = require_env(env_info, "IAPFController")
         self.mapper = PrimitiveMapper(self.env, obstacle_margin=self.obstacle_margin,
-                                      neighbour_margin=self.neighbour_margin)
+                                      neighbour_margin=self.neighbour_margin, primitives=self.primitives)
 
     def command(self) -> tuple[np.ndarray, np.ndarray]:
         """World-frame goal positions and velocities (N, 3) one decision ahead."""

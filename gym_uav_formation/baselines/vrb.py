@@ -32,12 +32,15 @@ class VRBController:
         clearance: slot and path clearance from cylinder surfaces [m].
         max_speed: command speed limit [m/s].
         obstacle_margin, neighbour_margin: clearances of the primitive choice (``PrimitiveMapper``).
+        primitives: which primitives the mapper searches (``"all"``, ``"neighbours"``, ``"nearest"``).
     """
 
     name = "vrb"
 
     def __init__(self, gain: float = 1.5, clearance: float = 0.8, max_speed: float = 3.5,
-                 obstacle_margin: Optional[float] = 0.4, neighbour_margin: Optional[float] = 0.5) -> None:
+                 obstacle_margin: Optional[float] = 0.4, neighbour_margin: Optional[float] = 0.5,
+                 primitives: str = "all") -> None:
+        self.primitives = primitives
         self.gain, self.clearance, self.max_speed = gain, clearance, max_speed
         self.obstacle_margin, self.neighbour_margin = obstacle_margin, neighbour_margin
         self.env = None
@@ -45,7 +48,7 @@ class VRBController:
     def reset(self, env_info: Optional[dict] = None) -> None:
         self.env = require_env(env_info, "VRBController")
         self.mapper = PrimitiveMapper(self.env, obstacle_margin=self.obstacle_margin,
-                                      neighbour_margin=self.neighbour_margin)
+                                      neighbour_margin=self.neighbour_margin, primitives=self.primitives)
 
     def slots(self) -> np.ndarray:
         """Slots (N, 3) on the body one decision ahead, pushed out of inflated cylinders."""

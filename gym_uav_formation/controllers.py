@@ -1,0 +1,212 @@
+"""The controller protocol, the name registry and an action check that runs before the env sees anything.
+
+A *controller* drives every UAV of a :class:`~gym_uav_formation.envs.FormationTrackingEnv`:
+
+- ``reset(env_info)`` once per episode, after ``env.reset(seed)`` and before the first ``act``;
+  ``env_info = {"env", "num_uavs", "agents", "scenario", "seed", "dynamics"}`` (``env`` gives
+  privileged state, e.g. the formation template and the obstacle map, to classical baselines);
+- ``act(observations) -> actions``: ``{agent: obs}`` of the live agents to
+  ``{agent: {"primitive": int in [0, 15), "refine": (9,) in [-1, 1]}}``.
+
+:func:`make_controller` builds one from a *spec*:
+
+- a built-in name (:data:`BUILTIN`: ``random``, ``fly-at-target``, ``iapf``, ``vrb``, ``leader``, ``mappo``);
+- the name of an entry point in the group :data:`ENTRY_POINT_GROUP` of any installed distribution,
+  e.g. in its ``pyproject.toml``::
+
+      [project.entry-points."gym_uav_formation.controllers"]
+      mine = "mypkg.control:MyController"
+
+- ``module:attr`` (``attr`` a class or factory, called with the keyword arguments, or an instance);
+- a path ending in ``.zip``: a MAPPO checkpoint (:func:`policies.controllers.load_policy`, needs torch).
+
+This module imports no torch; ``mappo`` and ``.zip`` specs import :mod:`policies` when built.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.metadata
+import os
+import sys
+from typing import Any, Optional, Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["Controller", "BUILTIN", "ENTRY_POINT_GROUP", "available_controllers", "resolve_spec", "make_controller",
+           "checked_act", "controller_name"]
+
+ENTRY_POINT_GROUP = "gym_uav_formation.controllers"
+
+#: Built-in controller names and the ``module:attr`` they resolve to (imported on use).
+BUILTIN: dict[str, str] = {
+    "random": "gym_uav_formation.baselines.reference:RandomController",
+    "fly-at-target": "gym_uav_formation.baselines.reference:FlyAtTargetController",
+    "iapf": "gym_uav_formation.baselines.iapf:IAPFController",
+    "vrb": "gym_uav_formation.baselines.vrb:VRBController",
+    "leader": "gym_uav_formation.baselines.leader:LeaderFollowerController",
+    "mappo": "policies.controllers:load_pretrained",
+}
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """Anything with ``reset(env_info)`` and ``act(observations) -> actions`` (see the module docstring)."""
+
+    def reset(self, env_info: dict) -> None: ...
+
+    def act(self, observations: dict) -> dict: ...
+
+
+def _entry_points() -> dict[str, importlib.metadata.EntryPoint]:
+    return {ep.name: ep for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def available_controllers() -> dict[str, str]:
+    """``{name: source}`` of every named controller: the built-ins, then installed entry points.
+
+    An entry point with a built-in's name does not replace the built-in.
+    """
+    out = dict(BUILTIN)
+    for name, ep in sorted(_entry_points().items()):
+        out.setdefault(name, ep.value)
+    return out
+
+
+def _import_attr(target: str, spec: str) -> Any:
+    module_name, _, attr = target.partition(":")
+    if not module_name or not attr:
+        raise ValueError(f"controller spec {spec!r}: expected 'module:attr', got {target!r}")
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        cwd = os.getcwd()
+        # a console script does not put the working directory on sys.path (``python -m`` does);
+        # look there too, so `uav-formation eval --controller examples.my_algo:Ctrl` works from a checkout
+        missing_is_ours = exc.name is not None and (module_name == exc.name or module_name.startswith(exc.name + "."))
+        if not missing_is_ours or cwd in sys.path or "" in sys.path:
+            raise ValueError(f"controller spec {spec!r}: cannot import {module_name!r} ({exc})") from None
+        sys.path.append(cwd)
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc2:
+            sys.path.remove(cwd)
+            raise ValueError(f"controller spec {spec!r}: cannot import {module_name!r} ({exc2})") from None
+    obj = module
+    for part in attr.split("."):
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            raise ValueError(f"controller spec {spec!r}: module {module_name!r} has no attribute {attr!r}") from None
+    return obj
+
+
+def resolve_spec(spec: str) -> Any:
+    """The object a spec names (class, factory, instance or checkpoint path), imported but not called.
+
+    Raises:
+        ValueError: unknown name (the message lists the available ones), a module that cannot be
+            imported, a missing attribute or a missing checkpoint file.
+    """
+    if not isinstance(spec, str) or not spec.strip():
+        raise ValueError(f"controller spec must be a non-empty string, got {spec!r}")
+    spec = spec.strip()
+    if spec in BUILTIN:
+        return _import_attr(BUILTIN[spec], spec)
+    eps = _entry_points()
+    if spec in eps:
+        try:
+            return eps[spec].load()
+        except (ImportError, AttributeError) as exc:
+            raise ValueError(f"controller {spec!r} (entry point {eps[spec].value!r}) cannot be loaded: {exc}") from None
+    if spec.endswith(".zip"):
+        if not os.path.isfile(spec):
+            raise ValueError(f"controller checkpoint {spec!r} does not exist")
+        return spec
+    if ":" in spec:
+        return _import_attr(spec, spec)
+    names = ", ".join(available_controllers())
+    raise ValueError(f"unknown controller {spec!r}; available: {names}; or give 'module:attr' or a .zip checkpoint")
+
+
+def _has_protocol(obj: Any) -> bool:
+    return callable(getattr(obj, "reset", None)) and callable(getattr(obj, "act", None))
+
+
+def make_controller(spec: str, **kwargs: Any) -> Controller:
+    """Build the controller a spec names (see the module docstring); ``kwargs`` go to its class or factory.
+
+    Raises:
+        ValueError: the spec does not resolve (see :func:`resolve_spec`).
+        TypeError: the result has no callable ``reset`` and ``act``.
+    """
+    target = resolve_spec(spec)
+    if isinstance(target, str):  # a .zip checkpoint
+        from policies.controllers import load_policy
+
+        ctrl = load_policy(target, **kwargs)
+    elif isinstance(target, type) or (callable(target) and not _has_protocol(target)):
+        ctrl = target(**kwargs)  # a class or a factory
+    else:
+        if kwargs:
+            raise TypeError(f"controller {spec!r} is an instance; it takes no keyword arguments (got {sorted(kwargs)})")
+        ctrl = target
+    if not _has_protocol(ctrl):
+        raise TypeError(f"controller {spec!r} built a {type(ctrl).__name__}, which lacks callable reset(env_info) "
+                        "and act(observations)")
+    return ctrl
+
+
+def controller_name(controller: Any) -> str:
+    """A readable name for messages: its ``name`` attribute, else its class name."""
+    name = getattr(controller, "name", None)
+    return name if isinstance(name, str) and name else type(controller).__name__
+
+
+def checked_act(controller: Controller, observations: dict, env: Any = None, name: Optional[str] = None) -> dict:
+    """``controller.act(observations)``, validated: exactly the live agents, well-formed finite actions.
+
+    Live agents are ``env.agents`` when ``env`` is given, else the keys of ``observations``.
+    Returns the actions with ``primitive`` as ``int`` and ``refine`` as float32 (9,).
+
+    Raises:
+        ValueError: naming the controller, the agent and the problem, e.g. ``controller 'x'
+            returned refine of shape (3,) for uav_0, expected (9,)``.
+    """
+    who = f"controller {name or controller_name(controller)!r}"
+    actions = controller.act(observations)
+    if not isinstance(actions, dict):
+        raise ValueError(f"{who} returned {type(actions).__name__}, expected a dict {{agent: action}}")
+    live = list(env.agents) if env is not None else list(observations)
+    extra = [a for a in actions if a not in live]
+    missing = [a for a in live if a not in actions]
+    if missing:
+        raise ValueError(f"{who} returned no action for live agents {missing}")
+    if extra:
+        raise ValueError(f"{who} returned actions for agents that are not live: {extra}")
+    n_prim = env.library.n_primitives if env is not None and hasattr(env, "library") else 15
+    out = {}
+    for agent in live:
+        act = actions[agent]
+        if not isinstance(act, dict) or set(act) != {"primitive", "refine"}:
+            got = sorted(act) if isinstance(act, dict) else type(act).__name__
+            raise ValueError(f"{who} returned {got} for {agent}, expected a dict with keys 'primitive' and 'refine'")
+        prim = np.asarray(act["primitive"])
+        if prim.size != 1 or prim.dtype.kind not in "iuf" or not np.isfinite(prim).all() \
+                or float(prim.reshape(-1)[0]) != int(prim.reshape(-1)[0]):
+            raise ValueError(f"{who} returned primitive {act['primitive']!r} for {agent}, expected one integer")
+        k = int(prim.reshape(-1)[0])
+        if not 0 <= k < n_prim:
+            raise ValueError(f"{who} returned primitive {k} for {agent}, expected an integer in [0, {n_prim - 1}]")
+        try:
+            ref = np.asarray(act["refine"], dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"{who} returned a non-numeric refine for {agent}: {act['refine']!r}") from None
+        if ref.shape != (9,):
+            raise ValueError(f"{who} returned refine of shape {ref.shape} for {agent}, expected (9,)")
+        if not np.all(np.isfinite(ref)):
+            raise ValueError(f"{who} returned refine with NaN or inf for {agent}")
+        if np.any(np.abs(ref) > 1.0 + 1e-6):
+            raise ValueError(f"{who} returned refine outside [-1, 1] for {agent} (max |value| {np.abs(ref).max():.3g})")
+        out[agent] = {"primitive": k, "refine": np.clip(ref, -1.0, 1.0).astype(np.float32)}
+    return out
