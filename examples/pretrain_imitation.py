@@ -3,8 +3,9 @@
     python examples/pretrain_imitation.py --expert iapf --episodes 12 --rounds 3 --out runs/bc
     python examples/train_mappo.py --resume runs/bc/final.zip ...   # optional PPO fine-tuning
 
-Round 0 flies the expert only; each later round flies the current student (the expert acts with
-probability ``beta``, halved every round) and labels every visited state with the expert's action.
+Round 0 flies the expert only (unless ``--init`` gives a student already); each later round flies
+the current student (the expert acts with probability ``beta``, halved every round) and labels
+every visited state with the expert's action.
 After each round the policy is re-fitted on everything collected so far. The expert reads the
 obstacle map; the student only gets its own observation (voxels, graph, self state).
 Writes <out>/final.zip (a MAPPO checkpoint), <out>/bc_log.json and <out>/config.json.
@@ -75,8 +76,9 @@ def main(cfg: Config) -> Path:
     t0 = time.time()
     for rnd in range(cfg.rounds):
         seeds = range(cfg.seed + rnd * cfg.episodes, cfg.seed + (rnd + 1) * cfg.episodes)
-        beta = 1.0 if rnd == 0 else cfg.beta / 2 ** (rnd - 1)
-        student = None if rnd == 0 else PolicyController(model.policy)
+        first_student_round = 0 if cfg.init else 1
+        beta = 1.0 if rnd < first_student_round else cfg.beta / 2 ** (rnd - first_student_round)
+        student = None if rnd < first_student_round else PolicyController(model.policy)
 
         def progress(seed: int, metrics: dict) -> None:
             keys = ("tracking_error_m", "collision_rate_pct", "formation_error_pct")

@@ -138,7 +138,11 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
     ``value_coef`` times the MSE of the value head on ValueNorm-normalized returns. Returns per-epoch
     means of the losses and the primitive accuracy of the deterministic action.
     """
-    arrays = data.arrays() if isinstance(data, Dataset) else data
+    if isinstance(data, Dataset):
+        if len(data) == 0:
+            raise ValueError("the dataset is empty")
+        data = data.arrays()
+    arrays = data
     n = len(arrays["actions"])
     if n == 0:
         raise ValueError("the dataset is empty")

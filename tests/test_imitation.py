@@ -1,0 +1,62 @@
+"""DAgger collection and behaviour cloning of the graph policy (policies.imitation)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("stable_baselines3")
+
+from gym_uav_formation.baselines import IAPFController  # noqa: E402
+from policies.controllers import PolicyController  # noqa: E402
+from policies.imitation import Dataset, behaviour_clone, collect  # noqa: E402
+from policies.mappo import MAPPO  # noqa: E402
+from policies.vec_env import make_formation_vec_env  # noqa: E402
+
+ENV = dict(scenario="paper-low", num_uavs=3, dynamics="kinematic", sensing=None, max_steps=6, max_agents=4)
+
+
+@pytest.fixture(scope="module")
+def model():
+    torch.manual_seed(0)
+    venv = make_formation_vec_env(1, seed=0, **ENV)
+    m = MAPPO(venv, seed=0, device="cpu", n_steps=8, batch_size=8)
+    yield m
+    venv.close()
+
+
+def test_returns_are_discounted_sums():
+    data = Dataset()
+    obs = {k: [np.zeros(2, np.float32)] * 3 for k in ("self", "voxels", "nodes", "edges", "mask")}
+    data.add_episode(obs, [np.zeros(4)] * 3, [np.zeros(10)] * 3, [1.0, 2.0, 4.0], gamma=0.5)
+    assert np.allclose(data.arrays()["returns"], [1 + 0.5 * 2 + 0.25 * 4, 2 + 0.5 * 4, 4.0])
+
+
+def test_collect_labels_with_the_expert_and_cloning_fits_them(model):
+    data = collect(ENV, IAPFController, seeds=[0, 1])
+    arrays = data.arrays()
+    assert len(data) == 2 * 3 * 6  # 2 episodes x 3 UAVs x 6 decisions, nobody crashed
+    assert arrays["voxels"].dtype == np.uint8 and arrays["actions"].shape == (36, 10)
+    assert np.all((arrays["actions"][:, 0] >= 0) & (arrays["actions"][:, 0] < 15))
+    assert np.all(np.abs(arrays["actions"][:, 1:]) <= 1.0)
+    # the stored label is what the expert does in that state: replaying seed 0 reproduces it
+    replay = collect(ENV, IAPFController, seeds=[0]).arrays()
+    assert np.array_equal(replay["actions"], arrays["actions"][: len(replay["actions"])])
+
+    before = behaviour_clone(model.policy, arrays, epochs=1, learning_rate=0.0)[0]["nll"]  # lr 0: a pure evaluation
+    hist = behaviour_clone(model.policy, arrays, epochs=25, batch_size=12, learning_rate=3e-3)
+    assert hist[-1]["nll"] < before - 3.0, (before, hist[-1])
+    assert hist[-1]["primitive_accuracy"] > 0.5
+
+
+def test_dagger_round_flies_the_student(model):
+    """With beta = 0 the student flies: the states differ from the expert's own episode, the labels are the expert's."""
+    student = PolicyController(model.policy)
+    flown = collect(ENV, IAPFController, seeds=[3], student=student, beta=0.0).arrays()
+    expert = collect(ENV, IAPFController, seeds=[3]).arrays()
+    assert np.array_equal(flown["self"][0], expert["self"][0])  # same start
+    assert not np.allclose(flown["self"][-1], expert["self"][-1])  # then other states
+    assert np.all(np.abs(flown["actions"][:, 1:]) <= 1.0)
+    with pytest.raises(ValueError, match="empty"):
+        behaviour_clone(model.policy, Dataset(), epochs=1)
