@@ -107,6 +107,8 @@ def test_observations_lie_in_their_spaces_and_terms_sum(dynamics):
     ep = last["episode"]
     for key in ("tracking_error_m", "collision_rate_pct", "formation_error_pct", "min_uav_distance_m", "path_length_m"):
         assert key in ep
+    assert ep["completed_pct"] == pytest.approx(100.0 * env.steps / min(env.max_steps, 180))
+    assert ep["alive_pct"] == pytest.approx(100.0 * env.alive.mean())
     env.close()
 
 
@@ -377,4 +379,5 @@ def test_uav_that_cannot_fly_is_terminated(cause):
         assert np.all(pos[:, 2] < 0.5)
     else:
         assert np.all(pos[:, 0] > 12.0)
+    assert env.episode_metrics()["alive_pct"] == pytest.approx(100.0 * (3 - len(dead)) / 3)
     env.close()

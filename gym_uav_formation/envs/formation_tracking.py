@@ -570,7 +570,13 @@ class FormationTrackingEnv(ParallelEnv):
                             target_positions=np.asarray(r["targets"]), contacts=np.asarray(r["contacts"]),
                             field=self.world.obstacles, template=np.asarray(r["templates"]),
                             velocities=np.asarray(r["velocities"]))
-        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in compute_metrics(rec).items()}
+        out = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in compute_metrics(rec).items()}
+        # how much of the course was flown, and by how many: low collision rates of swarms that
+        # crash early are otherwise easy to misread
+        planned = min(self.max_steps, int(np.ceil(self.target.duration / self.decision_period - 1e-9)))
+        out["completed_pct"] = 100.0 * self.steps / max(planned, 1)
+        out["alive_pct"] = 100.0 * float(self.alive.mean())
+        return out
 
     # ------------------------------------------------------------------ rendering and lifecycle
     def render(self):
