@@ -83,8 +83,11 @@ def test_formation_defs_bar_chart_and_table(tmp_path, capsys):
 def test_render_and_list_controllers(tmp_path, capsys):
     gif = tmp_path / "ep.gif"
     assert main(["render", "--controller", "random", "--scenario", "paper-low", "--num-uavs", "2", "--max-steps", "3",
-                 "--dynamics", "kinematic", "--sensing", "none", "--out", str(gif)]) == 0
+                 "--dynamics", "kinematic", "--sensing", "none", "--size", "96x64", "--out", str(gif)]) == 0
     assert gif.stat().st_size > 0
+    import imageio.v2 as imageio
+
+    assert imageio.mimread(gif)[0].shape[:2] == (64, 96)  # --size sets the frame size
     assert main(["list-controllers"]) == 0
     listing = capsys.readouterr().out
     assert "fly-at-target" in listing and "mappo" in listing and "module:attr" in listing
@@ -99,6 +102,7 @@ def test_render_and_list_controllers(tmp_path, capsys):
     (["compare", "--scenarios", "paper-low", "--controllers", "random,nope"], "unknown controller 'nope'"),
     (["cross-scale", "--test-n", "4,x"], "bad --test-n"),
     (["render", "--out", "episode.avi"], ".mp4 or .gif"),
+    (["render", "--size", "big"], "--size must be WIDTHxHEIGHT"),
     (["bench", "--only", "gpu"], "unknown benchmark"),
 ])
 def test_bad_input_exits_2_with_a_message(argv, message, capsys):

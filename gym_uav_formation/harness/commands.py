@@ -277,8 +277,15 @@ def _cmd_render(args, parser) -> int:
 
     if not args.out.endswith((".mp4", ".gif")):
         parser.error(f"--out must end in .mp4 or .gif, got {args.out!r}")
+    try:
+        width, height = (int(v) for v in args.size.lower().split("x"))
+        if width < 16 or height < 16:
+            raise ValueError
+    except ValueError:
+        parser.error(f"--size must be WIDTHxHEIGHT with both >= 16, got {args.size!r}")
+    env_kwargs = {**_env_kwargs(args), "render_size": (width, height)}
     cfg = EvalConfig(scenario=args.scenario, controller=args.controller, seeds=[args.seed], num_uavs=args.num_uavs,
-                     dynamics=args.dynamics, max_steps=args.max_steps, workers=1, env_kwargs=_env_kwargs(args))
+                     dynamics=args.dynamics, max_steps=args.max_steps, workers=1, env_kwargs=env_kwargs)
     try:
         validate_config(cfg)
     except (ValueError, TypeError) as exc:
@@ -305,6 +312,7 @@ def add_render(sub) -> None:
     p.add_argument("--max-steps", type=int, default=400)
     p.add_argument("--sensing", default=None, choices=("analytic", "pybullet", "none"))
     p.add_argument("--plot", default="", help="also the top-down PNG")
+    p.add_argument("--size", default="480x360", help="frame size WIDTHxHEIGHT (default 480x360)")
     p.add_argument("--out", default="outputs/episode.mp4")
     p.set_defaults(func=_cmd_render)
 
