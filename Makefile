@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 TORCH ?= torch==2.13.0
 
-.PHONY: install demo test bench clean
+.PHONY: install demo test bench table1 clean
 
 $(STAMP): setup.cfg pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -24,6 +24,11 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_sim.py
+
+# the README's Table I (about 30 min on 2 cores): every method, three densities, seeds 0-4, full physics
+table1: $(STAMP)
+	$(VENV)/bin/uav-formation compare --scenarios paper-low,paper-medium,paper-high \
+		--controllers mappo,iapf,vrb,leader,fly-at-target,random --seeds 0-4 --out outputs/table1
 
 clean:
 	rm -rf outputs build dist *.egg-info .pytest_cache

@@ -14,6 +14,7 @@ Writes <out>/final.zip (a MAPPO checkpoint), <out>/bc_log.json and <out>/config.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import time
 from dataclasses import asdict, dataclass
@@ -38,6 +39,8 @@ class Config:
     num_uavs: int = 6
     dynamics: str = "kinematic"
     expert: str = "iapf"
+    expert_obstacle_margin: float = 0.4  # clearances [m] the expert's primitive choice keeps (larger = more cautious)
+    expert_neighbour_margin: float = 0.5
     episodes: int = 12  # per round
     rounds: int = 3  # round 0 = expert only, then DAgger rounds
     beta: float = 0.5  # expert probability in round 1, halved every later round
@@ -84,7 +87,9 @@ def main(cfg: Config) -> Path:
             keys = ("tracking_error_m", "collision_rate_pct", "formation_error_pct")
             print(f"round {rnd} seed {seed}: " + ", ".join(f"{k} {metrics.get(k, float('nan')):.3g}" for k in keys), flush=True)
 
-        collect(env_kwargs(cfg), EXPERTS[cfg.expert], seeds, student=student, beta=beta, rng_seed=cfg.seed + rnd,
+        expert = functools.partial(EXPERTS[cfg.expert], obstacle_margin=cfg.expert_obstacle_margin,
+                                   neighbour_margin=cfg.expert_neighbour_margin)
+        collect(env_kwargs(cfg), expert, seeds, student=student, beta=beta, rng_seed=cfg.seed + rnd,
                 dataset=data, progress=progress)
         print(f"round {rnd}: {len(data)} samples after {time.time() - t0:.0f} s; fitting", flush=True)
         hist = behaviour_clone(model.policy, data, epochs=cfg.epochs, batch_size=cfg.batch_size,
