@@ -11,8 +11,7 @@ Usage: python benchmarks/bench_env.py [--repeats 5] [--steps 40] [--json out.jso
 from __future__ import annotations
 
 import argparse
-import json
-import platform
+import os
 import resource
 import statistics
 import subprocess
@@ -20,6 +19,7 @@ import sys
 import time
 
 import numpy as np
+from _common import emit, machine, today
 
 from gym_uav_formation.envs import FormationTrackingEnv
 
@@ -42,7 +42,9 @@ def run(env: FormationTrackingEnv, steps: int, rng: np.random.Generator) -> floa
 
 
 def peak_rss_mb(n: int, steps: int) -> float:
-    code = (f"import numpy as np, resource; from benchmarks.bench_env import run; from gym_uav_formation.envs import FormationTrackingEnv\n"
+    here = os.path.dirname(os.path.abspath(__file__))  # so the child finds bench_env and _common from any cwd
+    code = (f"import sys; sys.path.insert(0, {here!r})\n"
+            f"import numpy as np, resource; from bench_env import run; from gym_uav_formation.envs import FormationTrackingEnv\n"
             f"env = FormationTrackingEnv('paper-medium', num_uavs={n}); env.reset(seed=0)\n"
             f"run(env, {steps}, np.random.default_rng(0)); print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -79,12 +81,9 @@ def main() -> None:
             env.close()
     rss = peak_rss_mb(16, args.steps)
     print(f"peak RSS, N=16 pybullet process: {rss:.0f} MB", flush=True)
-    out = {"date": time.strftime("%Y-%m-%d"), "machine": f"{platform.machine()} python {platform.python_version()}",
+    out = {"date": today(), "machine": machine(),
            "rows": rows, "peak_rss_mb_n16": rss}
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(out, fh, indent=1)
-    print(json.dumps(out))
+    emit(out, args.json)
 
 
 if __name__ == "__main__":

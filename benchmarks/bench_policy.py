@@ -10,12 +10,10 @@ Usage: python benchmarks/bench_policy.py [--repeats 50] [--train-steps 3072] [--
 from __future__ import annotations
 
 import argparse
-import json
-import platform
-import statistics
 import time
 
 import torch
+from _common import emit, machine, median_ms, today
 
 from policies.export import DeterministicActor, example_inputs
 from policies.mappo import MAPPO
@@ -26,14 +24,7 @@ GOALS_MS_PER_UAV = {1: 1.0, 6: 0.5}
 
 def latency_ms(fn, inputs, repeats: int) -> float:
     with torch.no_grad():
-        for _ in range(5):
-            fn(*inputs)
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            fn(*inputs)
-            times.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(times)
+        return median_ms(lambda: fn(*inputs), repeats, warmup=5)
 
 
 def main() -> None:
@@ -68,12 +59,9 @@ def main() -> None:
         venv.close()
         train.append({"dynamics": dynamics, "agent_steps_per_s": rate})
         print(f"training, N=6, {dynamics}: {rate:.0f} agent-steps/s (2 env copies in subprocesses)", flush=True)
-    out = {"date": time.strftime("%Y-%m-%d"), "machine": f"{platform.machine()} python {platform.python_version()}",
+    out = {"date": today(), "machine": machine(),
            "params": params, "actor_params": actor_params, "latency": rows, "training": train}
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(out, fh, indent=1)
-    print(json.dumps(out))
+    emit(out, args.json)
 
 
 if __name__ == "__main__":

@@ -9,12 +9,9 @@ Usage: python benchmarks/bench_sensing.py [--repeats 15] [--json out.json]
 from __future__ import annotations
 
 import argparse
-import json
-import platform
-import statistics
-import time
 
 import numpy as np
+from _common import emit, machine, median_ms, today
 
 from gym_uav_formation.sensing import SensorConfig, VoxelSensor
 from gym_uav_formation.sim import World
@@ -23,12 +20,7 @@ GOAL_MS_PER_UAV = 1.0
 
 
 def time_scan(sensor: VoxelSensor, world: World, pos, heading, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        sensor.scan_at(pos, heading, field=world.obstacles, client=world.client_id)
-        times.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(times)
+    return median_ms(lambda: sensor.scan_at(pos, heading, field=world.obstacles, client=world.client_id), repeats)
 
 
 def main() -> None:
@@ -53,12 +45,9 @@ def main() -> None:
         rows.append(row)
         print(f"N={n:3d} K={k:3d}  analytic {a:7.2f} ms/scan {a / n:6.3f} ms/UAV | pybullet {b:8.1f} ms/scan "
               f"{b / n:6.2f} ms/UAV | analytic {b / a:5.1f}x faster", flush=True)
-    out = {"date": time.strftime("%Y-%m-%d"), "machine": f"{platform.machine()} python {platform.python_version()}",
+    out = {"date": today(), "machine": machine(),
            "goal_ms_per_uav": GOAL_MS_PER_UAV, "rows": rows}
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(out, fh, indent=1)
-    print(json.dumps(out))
+    emit(out, args.json)
 
 
 if __name__ == "__main__":

@@ -12,12 +12,12 @@ Usage: python benchmarks/bench_sim.py [--repeats 5] [--seconds 5] [--json out.js
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import statistics
 import time
 
 import numpy as np
+from _common import emit, median_ms
 import pybullet as p
 
 from gym_uav_formation.sim import World
@@ -71,12 +71,8 @@ def rtf_peer_style(world: World, seconds: float) -> float:
 
 
 def reset_ms(world: World, count: int) -> float:
-    times = []
-    for seed in range(count):
-        t0 = time.perf_counter()
-        world.reset(seed=seed)
-        times.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(times)
+    seeds = iter(range(count))
+    return median_ms(lambda: world.reset(seed=next(seeds)), count)
 
 
 def main() -> None:
@@ -118,10 +114,7 @@ def main() -> None:
                   f"{statistics.median(fixed_resets):.2f} ms (fixed field)", flush=True)
         for w in worlds.values():
             w.close()
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(results, fh, indent=1)
-    print(json.dumps(results))
+    emit(results, args.json)
 
 
 if __name__ == "__main__":
