@@ -77,9 +77,9 @@ def main(cfg: Config) -> Path:
     model = MAPPO.load(cfg.init, env=venv, device="cpu") if cfg.init else MAPPO(venv, seed=cfg.seed, device="cpu")
     data, log = Dataset(), []
     t0 = time.time()
+    first_student_round = 0 if cfg.init else 1
     for rnd in range(cfg.rounds):
         seeds = range(cfg.seed + rnd * cfg.episodes, cfg.seed + (rnd + 1) * cfg.episodes)
-        first_student_round = 0 if cfg.init else 1
         beta = 1.0 if rnd < first_student_round else cfg.beta / 2 ** (rnd - first_student_round)
         student = None if rnd < first_student_round else PolicyController(model.policy)
 

@@ -56,6 +56,8 @@ class Dataset:
         self.returns.append(ret.astype(np.float32))
 
     def arrays(self) -> dict[str, np.ndarray]:
+        if not self.actions:
+            raise ValueError("the dataset is empty")
         out = {k: np.concatenate(v) for k, v in self.obs.items()}
         out["state"] = np.concatenate(self.state)
         out["actions"] = np.concatenate(self.actions)
@@ -138,11 +140,7 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
     ``value_coef`` times the MSE of the value head on ValueNorm-normalized returns. Returns per-epoch
     means of the losses and the primitive accuracy of the deterministic action.
     """
-    if isinstance(data, Dataset):
-        if len(data) == 0:
-            raise ValueError("the dataset is empty")
-        data = data.arrays()
-    arrays = data
+    arrays = data.arrays() if isinstance(data, Dataset) else data
     n = len(arrays["actions"])
     if n == 0:
         raise ValueError("the dataset is empty")

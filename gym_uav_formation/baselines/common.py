@@ -16,19 +16,20 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from gym_uav_formation.distance import signed_distance
-from gym_uav_formation.planning import PrimitiveLibrary, RefinementBounds, plan_primitives
+from gym_uav_formation.planning import PrimitiveLibrary, RefinementBounds, heading_rotation, plan_primitives
 from gym_uav_formation.planning.feasibility import resolve_limits
 
 ActionDict = dict[str, dict[str, Any]]
 
 
-def to_heading_frame(vectors: np.ndarray, heading: np.ndarray) -> np.ndarray:
-    """World-frame vectors (N, 3) into each UAV's heading frame (yaw ``heading`` (N,) [rad])."""
-    c, s = np.cos(heading), np.sin(heading)
-    out = np.array(vectors, dtype=float, copy=True)
-    out[:, 0] = c * vectors[:, 0] + s * vectors[:, 1]
-    out[:, 1] = -s * vectors[:, 0] + c * vectors[:, 1]
-    return out
+def target_ahead(env) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The estimated target one decision ahead (3,), its velocity (3,) and the formation template then (N, 3).
+
+    The slots every baseline aims for are ``target + template``.
+    """
+    dt = env.decision_period
+    vel = np.asarray(env.estimator.velocity, dtype=float)
+    return np.asarray(env.estimator.position, dtype=float) + vel * dt, vel, env.schedule.template_at(env.time + dt)
 
 
 class PrimitiveMapper:
@@ -108,8 +109,9 @@ class PrimitiveMapper:
         if not (np.isfinite(goal_pos).all() and np.isfinite(goal_vel).all()):
             raise ValueError("goal positions or velocities contain NaN or inf")
         heading = env.headings()
-        direction = to_heading_frame(goal_pos - s.pos, heading)
-        index, refine = self.candidates(direction, to_heading_frame(goal_vel, heading))
+        # world -> heading frame is the inverse yaw rotation
+        direction = heading_rotation(goal_pos - s.pos, -heading)
+        index, refine = self.candidates(direction, heading_rotation(goal_vel, -heading))
         c = index.shape[1]
         rep = lambda x: np.repeat(x, c, axis=0)  # noqa: E731
         traj = plan_primitives(rep(s.pos), rep(s.vel), rep(env.last_acceleration), index.reshape(-1),

@@ -20,7 +20,7 @@ from typing import Optional
 
 import numpy as np
 
-from gym_uav_formation.baselines.common import ActionDict, PrimitiveMapper, actions_for, require_env
+from gym_uav_formation.baselines.common import ActionDict, PrimitiveMapper, actions_for, require_env, target_ahead
 from gym_uav_formation.baselines.fields import clip_norm, cylinder_offsets, neighbour_repulsion, obstacle_repulsion
 
 
@@ -65,9 +65,8 @@ class IAPFController:
         """World-frame goal positions and velocities (N, 3) one decision ahead."""
         env = self.env
         pos, dt = env.world.state.pos, env.decision_period
-        est_p, est_v = env.estimator.position, env.estimator.velocity
-        slots = est_p + est_v * dt + env.schedule.template_at(env.time + dt)
-        to_slot = slots - pos
+        target, est_v, template = target_ahead(env)
+        to_slot = target + template - pos
         dist = np.linalg.norm(to_slot, axis=1)
         field = env.world.obstacles.data
         vel = est_v + self.attraction * to_slot

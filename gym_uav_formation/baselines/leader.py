@@ -15,7 +15,7 @@ from typing import Optional
 
 import numpy as np
 
-from gym_uav_formation.baselines.common import ActionDict, PrimitiveMapper, actions_for, require_env
+from gym_uav_formation.baselines.common import ActionDict, PrimitiveMapper, actions_for, require_env, target_ahead
 from gym_uav_formation.baselines.fields import clip_norm
 
 
@@ -40,10 +40,9 @@ class LeaderFollowerController:
     def command(self) -> tuple[np.ndarray, np.ndarray]:
         env = self.env
         s, dt = env.world.state, env.decision_period
-        template = env.schedule.template_at(env.time + dt)
+        target, est_v, template = target_ahead(env)
         leader = int(np.flatnonzero(env.alive)[0]) if env.alive.any() else 0
-        est_p, est_v = env.estimator.position, env.estimator.velocity
-        leader_goal = est_p + est_v * dt + template[leader]
+        leader_goal = target + template[leader]
         goal_vel = np.empty_like(s.pos)
         goal_vel[:] = s.vel[leader]
         goal = s.pos[leader] + s.vel[leader] * dt + (template - template[leader])

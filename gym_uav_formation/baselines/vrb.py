@@ -20,7 +20,7 @@ from typing import Optional
 
 import numpy as np
 
-from gym_uav_formation.baselines.common import ActionDict, PrimitiveMapper, actions_for, require_env
+from gym_uav_formation.baselines.common import ActionDict, PrimitiveMapper, actions_for, require_env, target_ahead
 from gym_uav_formation.baselines.fields import clip_norm, cylinder_offsets
 
 
@@ -53,8 +53,8 @@ class VRBController:
     def slots(self) -> np.ndarray:
         """Slots (N, 3) on the body one decision ahead, pushed out of inflated cylinders."""
         env = self.env
-        dt = env.decision_period
-        slots = env.estimator.position + env.estimator.velocity * dt + env.schedule.template_at(env.time + dt)
+        target, _, template = target_ahead(env)
+        slots = target + template
         field = env.world.obstacles.data
         if len(field):
             gap, normal = cylinder_offsets(slots, field)
@@ -67,10 +67,8 @@ class VRBController:
         env = self.env
         pos, dt = env.world.state.pos, env.decision_period
         slots = self.slots()
-        goal = slots.copy()
         field = env.world.obstacles.data
-        if len(field):
-            goal = self._detour(pos, slots, field)
+        goal = self._detour(pos, slots, field) if len(field) else slots
         vel = clip_norm(env.estimator.velocity + self.gain * (goal - pos), self.max_speed)
         return pos + vel * dt, vel
 

@@ -409,7 +409,7 @@ class FormationTrackingEnv(ParallelEnv):
         truncate = self.steps >= self.max_steps or self.time >= self.target.duration - 1e-9
         # every step costs something (eq. 8 has no positive term), so a crash must cost more than
         # flying on: it pays crash_penalty for each decision left in the episode
-        left = min(self.max_steps, int(np.ceil(self.target.duration / self.decision_period - 1e-9))) - self.steps
+        left = self.planned_steps - self.steps
         terms["crash"] = -self.crash_penalty * max(left, 0) * newly_dead.astype(float)
         rewards = rewards + terms["crash"]
         live = list(self.agents)
@@ -436,6 +436,11 @@ class FormationTrackingEnv(ParallelEnv):
         return obs, reward_dict, terminations, truncations, infos
 
     # ------------------------------------------------------------------ pieces of a step
+    @property
+    def planned_steps(self) -> int:
+        """Decisions in a full episode: to the end of the target's course, at most ``max_steps``."""
+        return min(self.max_steps, int(np.ceil(self.target.duration / self.decision_period - 1e-9)))
+
     def headings(self) -> np.ndarray:
         """(N,) heading-frame yaw of every UAV [rad]: the frame of its observation and action."""
         return self._headings(self.world.state)
@@ -573,8 +578,7 @@ class FormationTrackingEnv(ParallelEnv):
         out = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in compute_metrics(rec).items()}
         # how much of the course was flown, and by how many: low collision rates of swarms that
         # crash early are otherwise easy to misread
-        planned = min(self.max_steps, int(np.ceil(self.target.duration / self.decision_period - 1e-9)))
-        out["completed_pct"] = 100.0 * self.steps / max(planned, 1)
+        out["completed_pct"] = 100.0 * self.steps / max(self.planned_steps, 1)
         out["alive_pct"] = 100.0 * float(self.alive.mean())
         return out
 

@@ -40,6 +40,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from gym_uav_formation.baselines.common import target_ahead
 from gym_uav_formation.formation.definitions import DEFINITIONS
 from gym_uav_formation.harness.evaluate import EvalConfig, Job, run_jobs
 
@@ -128,9 +129,7 @@ class DefinitionController:
         env = self.env
         dt = env.decision_period
         pos = env.world.state.pos
-        t_pos, t_vel = np.asarray(env.estimator.position, float), np.asarray(env.estimator.velocity, float)
-        t_next = t_pos + dt * t_vel
-        template = env.schedule.template_at(env.time + dt)
+        t_next, t_vel, template = target_ahead(env)
         live = env.alive
         centroid = pos[live].mean(axis=0) + dt * t_vel
         anchor = centroid + self.centroid_gain * (t_next - centroid)
