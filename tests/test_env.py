@@ -381,3 +381,17 @@ def test_uav_that_cannot_fly_is_terminated(cause):
         assert np.all(pos[:, 0] > 12.0)
     assert env.episode_metrics()["alive_pct"] == pytest.approx(100.0 * (3 - len(dead)) / 3)
     env.close()
+
+
+def test_unbounded_course_runs_to_max_steps():
+    """A target with an infinite course (allowed by SinusoidTarget) is truncated by max_steps alone."""
+    from gym_uav_formation.target import SinusoidTarget
+
+    env = FormationTrackingEnv("paper-low", target=SinusoidTarget(course_length=float("inf")), dynamics="kinematic",
+                               sensing=None, max_steps=3)
+    env.reset(seed=0)
+    for _ in range(3):
+        _, _, terms, truncs, infos = env.step({a: {"primitive": 7, "refine": np.zeros(9, np.float32)} for a in env.agents})
+    assert all(truncs.values()) and not env.agents
+    assert next(iter(infos.values()))["episode"]["completed_pct"] == pytest.approx(100.0)
+    env.close()

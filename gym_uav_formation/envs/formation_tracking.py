@@ -439,6 +439,8 @@ class FormationTrackingEnv(ParallelEnv):
     @property
     def planned_steps(self) -> int:
         """Decisions in a full episode: to the end of the target's course, at most ``max_steps``."""
+        if not np.isfinite(self.target.duration):  # an unbounded course: only max_steps ends it
+            return self.max_steps
         return min(self.max_steps, int(np.ceil(self.target.duration / self.decision_period - 1e-9)))
 
     def headings(self) -> np.ndarray:
