@@ -45,18 +45,29 @@ class Config:
     torch_threads: int = 1
     lambda_s: float = 1e-4  # smoothness weight; the paper's 0.1 makes the snap cost swamp everything (README)
     ent_coef: float = 0.01
+    # kinematic bodies pass through cylinders, full physics flips the Crazyflie on any touch: with
+    # collision_terminates the kinematic env ends a UAV at its first contact, as pybullet does
+    collision_terminates: bool = False
+    collision_penalty: float = 10.0
+    crash_penalty: float = 50.0
 
 
 def parse() -> Config:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     for name, value in asdict(Config()).items():
-        ap.add_argument("--" + name.replace("_", "-"), type=type(value), default=value)
+        flag = "--" + name.replace("_", "-")
+        if isinstance(value, bool):
+            ap.add_argument(flag, action=argparse.BooleanOptionalAction, default=value)
+        else:
+            ap.add_argument(flag, type=type(value), default=value)
     return Config(**vars(ap.parse_args()))
 
 
 def make_env(cfg: Config):
     return make_formation_vec_env(cfg.n_envs, subprocess=cfg.n_envs > 1, seed=cfg.seed, scenario=cfg.scenario,
-                                  num_uavs=cfg.num_uavs, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s))
+                                  num_uavs=cfg.num_uavs, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s),
+                                  collision_terminates=cfg.collision_terminates, collision_penalty=cfg.collision_penalty,
+                                  crash_penalty=cfg.crash_penalty)
 
 
 def plot_curve(progress_csv: Path, out_png: Path) -> None:

@@ -18,7 +18,11 @@ A *controller* drives every UAV of a :class:`~gym_uav_formation.envs.FormationTr
       mine = "mypkg.control:MyController"
 
 - ``module:attr`` (``attr`` a class or factory, called with the keyword arguments, or an instance);
-- a path ending in ``.zip``: a MAPPO checkpoint (:func:`policies.controllers.load_policy`, needs torch).
+- a path ending in ``.zip``: a MAPPO checkpoint (:func:`policies.controllers.load_policy`, needs torch);
+- any of these followed by ``+shield``: the same controller behind the sensing-based collision
+  shield of :mod:`gym_uav_formation.shield` (a checkpoint ranks the safe primitives by its own
+  logits; other controllers get :class:`~gym_uav_formation.shield.ShieldedController`).
+  ``mappo`` is the shipped policy *with* its shield; ``mappo-unshielded`` is the bare network.
 
 This module imports no torch; ``mappo`` and ``.zip`` specs import :mod:`policies` when built.
 """
@@ -46,7 +50,10 @@ BUILTIN: dict[str, str] = {
     "vrb": "gym_uav_formation.baselines.vrb:VRBController",
     "leader": "gym_uav_formation.baselines.leader:LeaderFollowerController",
     "mappo": "policies.controllers:load_pretrained",
+    "mappo-unshielded": "policies.controllers:load_pretrained_unshielded",
 }
+
+SHIELD_SUFFIX = "+shield"
 
 
 @runtime_checkable
@@ -111,6 +118,8 @@ def resolve_spec(spec: str) -> Any:
     if not isinstance(spec, str) or not spec.strip():
         raise ValueError(f"controller spec must be a non-empty string, got {spec!r}")
     spec = spec.strip()
+    if spec.endswith(SHIELD_SUFFIX) and len(spec) > len(SHIELD_SUFFIX):  # validated as the controller it wraps
+        return resolve_spec(spec[: -len(SHIELD_SUFFIX)])
     if spec in BUILTIN:
         return _import_attr(BUILTIN[spec], spec)
     eps = _entry_points()
@@ -140,6 +149,15 @@ def make_controller(spec: str, **kwargs: Any) -> Controller:
         ValueError: the spec does not resolve (see :func:`resolve_spec`).
         TypeError: the result has no callable ``reset`` and ``act``.
     """
+    if isinstance(spec, str) and spec.strip().endswith(SHIELD_SUFFIX):
+        inner = spec.strip()[: -len(SHIELD_SUFFIX)]
+        if inner in ("mappo", "mappo-unshielded") or inner.endswith(".zip"):  # the policy ranks by its logits
+            return make_controller("mappo" if inner.startswith("mappo") else inner, **{**kwargs, "shield": True})
+        from gym_uav_formation.shield import ShieldedController
+
+        ctrl = ShieldedController(make_controller(inner, **kwargs))
+        ctrl.name = spec.strip()
+        return ctrl
     target = resolve_spec(spec)
     if isinstance(target, str):  # a .zip checkpoint
         from policies.controllers import load_policy

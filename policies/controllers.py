@@ -31,15 +31,23 @@ class PolicyController:
     """A trained :class:`policies.policy.GraphMAPPOPolicy` behind the ``act`` protocol.
 
     Deterministic by default (the most likely primitive and its mean refinement).
+    With ``shield=True`` the primitive is chosen among those that
+    :func:`gym_uav_formation.shield.primitive_clearance` finds clear of the agent's own voxel map
+    (each with the refinement the policy gives it): the most likely safe one (deterministic) or a
+    sample of the policy's distribution restricted to them; the clearest when none is safe. The
+    shield reads only the observation, so the controller stays decentralized.
     """
 
-    def __init__(self, policy, deterministic: bool = True) -> None:
+    def __init__(self, policy, deterministic: bool = True, shield: bool = False, shield_horizon: float = 1.0,
+                 shield_margin: float = 0.3) -> None:
         self.policy = policy.eval()
         self.deterministic = deterministic
+        self.shield, self.shield_horizon, self.shield_margin = bool(shield), float(shield_horizon), float(shield_margin)
         self.keys = [k for k in ("self", "voxels", "nodes", "edges", "mask")]
+        self.interventions = 0
 
     def reset(self, env_info: Optional[dict] = None) -> None:
-        pass
+        self.interventions = 0
 
     @torch.no_grad()
     def act(self, observations: dict[str, dict[str, np.ndarray]]) -> ActionDict:
@@ -51,26 +59,63 @@ class PolicyController:
         features = pol.features_extractor.actor_features(batch)
         latent = pol.mlp_extractor.policy_net(features)
         dist = pol._get_action_dist_from_latent(latent)
-        flat = dist.get_actions(deterministic=self.deterministic).cpu().numpy()
+        if self.shield:
+            flat = self._shielded(dist, batch)
+        else:
+            flat = dist.get_actions(deterministic=self.deterministic).cpu().numpy()
         return _flat_to_dict(agents, flat, pol.action_dist.n_primitives)
 
+    def _shielded(self, dist, batch: dict[str, torch.Tensor]) -> np.ndarray:
+        from gym_uav_formation.shield import primitive_clearance, shield_choice
 
-def load_policy(path: str | Path, deterministic: bool = True) -> PolicyController:
-    """Load any checkpoint saved by :class:`policies.mappo.MAPPO` (``.zip``)."""
+        n, p = batch["self"].shape[0], dist.n_primitives
+        every = torch.arange(p).repeat(n)  # (n * p,) each agent's candidates, agent-major
+        latent = dist.latent
+        dist.latent = latent.repeat_interleave(p, dim=0)
+        means = dist.refine_mean(every).reshape(n, p, -1)
+        dist.latent = latent
+        clear = primitive_clearance(batch["self"][:, :3].numpy(), batch["voxels"].numpy(), np.arange(p),
+                                    means.clamp(-1, 1).numpy(), horizon=self.shield_horizon, margin=self.shield_margin)
+        logits = dist.distribution.logits
+        if self.deterministic:
+            k = shield_choice(logits.numpy(), clear)
+        else:
+            safe = torch.as_tensor(clear > 0)
+            safe[~safe.any(dim=1)] = True  # nothing safe: sample from all (then take the clearest below)
+            k = torch.distributions.Categorical(logits=logits.masked_fill(~safe, -torch.inf)).sample().numpy()
+            none = ~(clear > 0).any(axis=1)
+            k[none] = clear[none].argmax(axis=1)
+        self.interventions += int((k != logits.argmax(dim=1).numpy()).sum())
+        kt = torch.as_tensor(k, dtype=torch.long)
+        u = dist.refine_mean(kt) if self.deterministic else dist.refine_distribution(kt).sample()
+        return torch.cat([kt.to(u.dtype)[:, None], u], dim=1).numpy()
+
+
+def load_policy(path: str | Path, deterministic: bool = True, **kwargs: Any) -> PolicyController:
+    """Load any checkpoint saved by :class:`policies.mappo.MAPPO` (``.zip``); ``kwargs`` go to
+    :class:`PolicyController` (``shield``, ``shield_horizon``, ``shield_margin``)."""
     from policies.mappo import MAPPO
 
     model = MAPPO.load(str(path), device="cpu")
-    return PolicyController(model.policy, deterministic=deterministic)
+    return PolicyController(model.policy, deterministic=deterministic, **kwargs)
 
 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained" / "mappo_paper_medium_n6.zip"
 
 
-def load_pretrained(deterministic: bool = True) -> PolicyController:
-    """The checkpoint shipped in ``policies/pretrained/`` (trained on paper-medium, N = 6)."""
+def load_pretrained(deterministic: bool = True, shield: bool = True, **kwargs: Any) -> PolicyController:
+    """The checkpoint shipped in ``policies/pretrained/`` (trained on paper-medium, N = 6).
+
+    With its collision shield by default: that is how it was evaluated (``policies/pretrained/README.md``).
+    """
     if not PRETRAINED.is_file():
         raise FileNotFoundError(f"no pretrained checkpoint at {PRETRAINED}")
-    return load_policy(PRETRAINED, deterministic)
+    return load_policy(PRETRAINED, deterministic, shield=shield, **kwargs)
+
+
+def load_pretrained_unshielded(deterministic: bool = True) -> PolicyController:
+    """The shipped checkpoint without the shield: the bare network's decisions."""
+    return load_pretrained(deterministic, shield=False)
 
 
 class SB3Controller:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gym_uav_formation.baselines.reference import FlyAtTargetController, RandomController
-from gym_uav_formation.controllers import (BUILTIN, ENTRY_POINT_GROUP, Controller, available_controllers, checked_act,
+from gym_uav_formation.controllers import (BUILTIN, ENTRY_POINT_GROUP, Controller, available_controllers, checked_act, controller_name,
                                            make_controller)
 from gym_uav_formation.envs import FormationTrackingEnv
 from gym_uav_formation.harness import EvalConfig, evaluate
@@ -166,3 +166,13 @@ def test_sb3_controller_flies_a_real_env():
             obs, *_ = env.step(checked_act(ctrl, {a: obs[a] for a in env.agents}, env))
         assert env.steps >= 1 and np.isfinite(env.episode_metrics()["tracking_error_m"])
         env.close()
+
+
+def test_shield_suffix_wraps_any_controller():
+    from gym_uav_formation.shield import ShieldedController
+
+    ctrl = make_controller("fly-at-target+shield")
+    assert isinstance(ctrl, ShieldedController) and isinstance(ctrl.inner, FlyAtTargetController)
+    assert controller_name(ctrl) == "fly-at-target+shield"
+    with pytest.raises(ValueError, match="unknown controller"):
+        make_controller("nope+shield")

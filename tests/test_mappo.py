@@ -133,3 +133,38 @@ def test_shipped_policy_runs_the_demo(tmp_path):
     metrics = run_policy_demo(out=str(tmp_path), max_steps=3, verbose=False)
     assert metrics["duration_s"] == pytest.approx(1.5)
     assert (tmp_path / "policy_episode.mp4").stat().st_size > 0 and (tmp_path / "policy_episode_topdown.png").is_file()
+
+
+def test_shielded_policy_picks_its_most_likely_safe_primitive():
+    """On real observations in a dense field, the shielded choice is the argmax of the policy's
+    logits over the primitives that primitive_clearance calls safe (an independent recomputation)."""
+    from gym_uav_formation.shield import primitive_clearance
+
+    env_kw = {**EASY, "obstacles": "high", "sensing": "analytic", "num_uavs": 6}
+    venv = make_formation_vec_env(1, seed=0, **env_kw)
+    model = MAPPO(venv, seed=0, n_steps=16, batch_size=24)
+    venv.close()
+    ctrl = PolicyController(model.policy, shield=True)
+    env = FormationTrackingEnv(**env_kw)
+    obs, _ = env.reset(seed=3)
+    checked = 0
+    for _ in range(4):
+        acts = ctrl.act(obs)
+        batch = {k: torch.as_tensor(np.stack([obs[a][k] for a in obs]), dtype=torch.float32) for k in ctrl.keys}
+        with torch.no_grad():
+            latent = model.policy.mlp_extractor.policy_net(model.policy.features_extractor.actor_features(batch))
+            dist = model.policy._get_action_dist_from_latent(latent)
+            logits = dist.distribution.logits.numpy()
+            means = torch.stack([dist.refine_mean(torch.full((len(obs),), k)) for k in range(15)], 1).clamp(-1, 1).numpy()
+        clear = primitive_clearance(batch["self"][:, :3].numpy(), batch["voxels"].numpy(), np.arange(15), means)
+        for i, a in enumerate(obs):
+            safe = clear[i] > 0
+            if safe.any():
+                want = int(np.flatnonzero(safe)[np.argmax(logits[i][safe])])
+                assert acts[a]["primitive"] == want
+                np.testing.assert_allclose(acts[a]["refine"], means[i, want], atol=1e-5)
+                checked += 1
+        obs, *_ = env.step(acts)
+        obs = {a: obs[a] for a in env.agents}
+    env.close()
+    assert checked >= 12

@@ -346,6 +346,7 @@ BENCHES: dict[str, tuple[str, list[str], list[str]]] = {
     "env": ("bench_env.py", ["--repeats", "1", "--steps", "5", "--sizes", "6"], []),
     "policy": ("bench_policy.py", ["--repeats", "5", "--train-steps", "1536"], []),
     "baselines": ("bench_baselines.py", ["--decisions", "3"], []),
+    "shield": ("bench_shield.py", ["--repeats", "3"], []),
 }
 
 

@@ -1,0 +1,164 @@
+"""A collision shield from the UAV's own sensing: which primitives stay clear of what the voxel map shows.
+
+Why: in full physics any touch of a cylinder flips a Crazyflie, and a learned policy that grazes
+obstacles now and then loses most of its swarm (``policies/pretrained/README.md``). The shield is
+decentralized and uses only the agent's observation: its velocity (``self[0:3]``, heading frame)
+and the depth channel of its voxel image (``voxels[0]``). Nothing privileged is read.
+
+For every UAV and candidate primitive (with the refinement the controller would use with it):
+
+1. plan the reference with the env's own planner in the heading frame, from the origin, the
+   observed velocity and zero acceleration (the acceleration is not observed);
+2. sample it over ``horizon`` seconds;
+3. score each sample against the depth image *eroded* by ``margin`` (the nearest depth within
+   ``margin`` laterally and vertically, minus ``margin`` forward), and keep the worst: the
+   clearance in metres along the heading. Ground rows, columns hidden behind a cylinder beside
+   the UAV and obstacles count as occupied; samples outside the window (behind the sensor plane,
+   beyond its sides or depth) are unknown and count as free.
+
+A primitive is *safe* when its clearance is positive. :func:`shield_choice` keeps the
+controller's preference order among the safe ones and falls back to the largest clearance when
+none is safe. All maths is batched over (N, P) with numpy.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Optional
+
+import numpy as np
+
+from gym_uav_formation.planning.planner import plan_primitives
+from gym_uav_formation.planning.primitives import PrimitiveLibrary
+from gym_uav_formation.sensing.config import SensorConfig
+from gym_uav_formation.sim.crazyflie import CrazyflieParams, load_crazyflie
+
+__all__ = ["eroded_depth", "point_clearance", "primitive_clearance", "shield_choice", "ShieldedController"]
+
+
+def eroded_depth(depth_channel: np.ndarray, config: SensorConfig, margin: float) -> np.ndarray:
+    """(N, nz, ny) depth channel in [0, 1] -> (N, nz, ny) metres to the nearest obstacle face within ``margin``.
+
+    A min-filter over a square of half-width ``ceil(margin / resolution)`` cells, minus ``margin``.
+    """
+    d = np.asarray(depth_channel, dtype=np.float64) * config.depth
+    r = int(np.ceil(max(margin, 0.0) / config.resolution - 1e-9))
+    if r > 0:  # separable min-filter with edge padding (the window's border is not an obstacle)
+        n, nz, ny = d.shape
+        p = np.pad(d, ((0, 0), (r, r), (0, 0)), mode="edge")
+        d = np.min(np.stack([p[:, k:k + nz] for k in range(2 * r + 1)]), axis=0)
+        p = np.pad(d, ((0, 0), (0, 0), (r, r)), mode="edge")
+        d = np.min(np.stack([p[:, :, k:k + ny] for k in range(2 * r + 1)]), axis=0)
+    return d - margin
+
+
+def point_clearance(points: np.ndarray, depth_m: np.ndarray, config: SensorConfig) -> np.ndarray:
+    """Clearance (m) of heading-frame points (N, ..., 3) against per-UAV depth maps (N, nz, ny).
+
+    ``depth - x`` in the point's column; ``+inf`` for points outside the window (unknown = free).
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    n = pts.shape[0]
+    flat = pts.reshape(n, -1, 3)
+    col = np.floor((config.width / 2 - flat[..., 1]) / config.resolution).astype(np.int64)
+    row = np.floor((config.height / 2 - flat[..., 2]) / config.resolution).astype(np.int64)
+    inside = (col >= 0) & (col < config.ny) & (row >= 0) & (row < config.nz) & (flat[..., 0] >= 0) & (flat[..., 0] <= config.depth)
+    uav = np.broadcast_to(np.arange(n)[:, None], col.shape)
+    depth = depth_m[uav, np.clip(row, 0, config.nz - 1), np.clip(col, 0, config.ny - 1)]
+    out = np.where(inside, depth - flat[..., 0], np.inf)
+    return out.reshape(pts.shape[:-1])
+
+
+def primitive_clearance(
+    velocity: np.ndarray,
+    voxels: np.ndarray,
+    primitives: np.ndarray,
+    refine: np.ndarray,
+    *,
+    horizon: float = 1.0,
+    margin: float = 0.3,
+    samples: int = 11,
+    config: SensorConfig = SensorConfig(),
+    library: Optional[PrimitiveLibrary] = None,
+    params: Optional[CrazyflieParams] = None,
+) -> np.ndarray:
+    """Worst clearance (m) over ``horizon`` seconds of each candidate: (N, P).
+
+    Args:
+        velocity: (N, 3) observed velocities in the heading frame (``obs["self"][:3]``).
+        voxels: (N, 3, nz, ny) voxel images (only channel 0, depth, is read).
+        primitives: (N, P) or (P,) primitive indices.
+        refine: (N, P, 9) refinements in [-1, 1] (one per candidate).
+    """
+    velocity = np.asarray(velocity, dtype=np.float64)
+    voxels = np.asarray(voxels)
+    n = velocity.shape[0]
+    if velocity.shape != (n, 3) or voxels.ndim != 4 or voxels.shape[0] != n or voxels.shape[2:] != config.image_shape[1:]:
+        raise ValueError(f"velocity must be (N, 3) and voxels (N, 3, {config.nz}, {config.ny}); got {velocity.shape} and {voxels.shape}")
+    prims = np.broadcast_to(np.asarray(primitives), (n, np.shape(primitives)[-1]))
+    p = prims.shape[1]
+    refine = np.asarray(refine, dtype=np.float64)
+    if refine.shape != (n, p, 9):
+        raise ValueError(f"refine must have shape ({n}, {p}, 9), got {refine.shape}")
+    if horizon <= 0 or samples < 2:
+        raise ValueError("horizon must be > 0 and samples >= 2")
+    params = load_crazyflie() if params is None else params
+    v0 = np.repeat(velocity, p, axis=0)
+    traj = plan_primitives(np.zeros_like(v0), v0, np.zeros_like(v0), prims.reshape(-1), np.clip(refine.reshape(-1, 9), -1, 1),
+                           np.zeros(n * p), params, library=library or PrimitiveLibrary())
+    times = np.linspace(horizon / samples, horizon, samples)
+    pts = traj.evaluate(times).reshape(samples, n, p, 3).transpose(1, 2, 0, 3)  # (N, P, S, 3)
+    depth = eroded_depth(voxels[:, 0], config, margin)
+    return point_clearance(pts, depth, config).min(axis=-1)
+
+
+def shield_choice(preference: np.ndarray, clearance: np.ndarray) -> np.ndarray:
+    """Per row, the most preferred candidate with positive clearance, else the clearest one: (N,) column indices.
+
+    ``preference`` (N, P): higher is better (logits, or minus an angle). ``clearance`` (N, P).
+    """
+    safe = clearance > 0
+    pref = np.where(safe, preference, -np.inf)
+    best_safe = np.argmax(pref, axis=1)
+    clearest = np.argmax(clearance, axis=1)
+    return np.where(safe.any(axis=1), best_safe, clearest)
+
+
+class ShieldedController:
+    """Wraps any ``act``-protocol controller: an action whose primitive is not safe gets the safe
+    primitive nearest in direction to it, with the same refinement (see the module docstring).
+
+    Args:
+        inner: the controller to shield.
+        horizon, margin: look-ahead (s) and clearance margin (m) of :func:`primitive_clearance`.
+    """
+
+    def __init__(self, inner: Any, horizon: float = 1.0, margin: float = 0.3, config: SensorConfig = SensorConfig(),
+                 library: Optional[PrimitiveLibrary] = None) -> None:
+        self.inner, self.horizon, self.margin, self.config = inner, float(horizon), float(margin), config
+        self.library = library or PrimitiveLibrary()
+        ends = self.library.local_endpoints()
+        self._cos = (ends / np.linalg.norm(ends, axis=1, keepdims=True)) @ (ends / np.linalg.norm(ends, axis=1, keepdims=True)).T
+        self._params = load_crazyflie()
+        self.interventions = 0
+
+    def reset(self, env_info: Optional[dict] = None) -> None:
+        if hasattr(self.inner, "reset"):
+            self.inner.reset(env_info)
+        self.interventions = 0
+
+    def act(self, observations: dict) -> dict:
+        actions = self.inner.act(observations)
+        agents = list(actions)
+        if not agents:
+            return actions
+        k = np.array([int(actions[a]["primitive"]) for a in agents])
+        u = np.stack([np.asarray(actions[a]["refine"], dtype=np.float64) for a in agents])
+        n, p = len(agents), self.library.n_primitives
+        clear = primitive_clearance(np.stack([observations[a]["self"][:3] for a in agents]),
+                                    np.stack([observations[a]["voxels"] for a in agents]),
+                                    np.broadcast_to(np.arange(p), (n, p)), np.repeat(u[:, None], p, axis=1),
+                                    horizon=self.horizon, margin=self.margin, config=self.config,
+                                    library=self.library, params=self._params)
+        choice = shield_choice(self._cos[k], clear)
+        self.interventions += int((choice != k).sum())
+        return {a: {"primitive": int(choice[i]), "refine": u[i].astype(np.float32)} for i, a in enumerate(agents)}
