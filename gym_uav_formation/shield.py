@@ -16,6 +16,11 @@ For every UAV and candidate primitive (with the refinement the controller would 
    the UAV and obstacles count as occupied; samples outside the window (behind the sensor plane,
    beyond its sides or depth) are unknown and count as free.
 
+Neighbours (optional, from the ``nodes`` rows of the observation): each other UAV is predicted
+at constant velocity, ``p_ij + v_j t``, over ``neighbour_horizon`` seconds (they replan too, so
+the look-ahead is shorter), and a sample closer than ``neighbour_margin`` to one of them has
+negative clearance as well.
+
 A primitive is *safe* when its clearance is positive. :func:`shield_choice` keeps the
 controller's preference order among the safe ones and falls back to the largest clearance when
 none is safe. All maths is batched over (N, P) with numpy.
@@ -80,6 +85,10 @@ def primitive_clearance(
     config: SensorConfig = SensorConfig(),
     library: Optional[PrimitiveLibrary] = None,
     params: Optional[CrazyflieParams] = None,
+    neighbours: Optional[np.ndarray] = None,
+    neighbour_mask: Optional[np.ndarray] = None,
+    neighbour_margin: float = 0.4,
+    neighbour_horizon: float = 0.5,
 ) -> np.ndarray:
     """Worst clearance (m) over ``horizon`` seconds of each candidate: (N, P).
 
@@ -88,6 +97,8 @@ def primitive_clearance(
         voxels: (N, 3, nz, ny) voxel images (only channel 0, depth, is read).
         primitives: (N, P) or (P,) primitive indices.
         refine: (N, P, 9) refinements in [-1, 1] (one per candidate).
+        neighbours: (N, M, >= 6) ``[p_ij, v_j, ...]`` rows in the heading frame (``obs["nodes"][1:]``).
+        neighbour_mask: (N, M) 1 for real rows (``obs["mask"][1:]``); default all real.
     """
     velocity = np.asarray(velocity, dtype=np.float64)
     voxels = np.asarray(voxels)
@@ -108,7 +119,26 @@ def primitive_clearance(
     times = np.linspace(horizon / samples, horizon, samples)
     pts = traj.evaluate(times).reshape(samples, n, p, 3).transpose(1, 2, 0, 3)  # (N, P, S, 3)
     depth = eroded_depth(voxels[:, 0], config, margin)
-    return point_clearance(pts, depth, config).min(axis=-1)
+    clear = point_clearance(pts, depth, config).min(axis=-1)
+    if neighbours is not None:
+        clear = np.minimum(clear, _neighbour_clearance(pts, times, neighbours, neighbour_mask, neighbour_margin,
+                                                       neighbour_horizon))
+    return clear
+
+
+def _neighbour_clearance(pts: np.ndarray, times: np.ndarray, neighbours: np.ndarray, mask: Optional[np.ndarray],
+                         margin: float, horizon: float) -> np.ndarray:
+    """(N, P) worst ``distance - margin`` to constant-velocity neighbours over the first ``horizon`` seconds."""
+    nb = np.asarray(neighbours, dtype=np.float64)
+    n = pts.shape[0]
+    if nb.ndim != 3 or nb.shape[0] != n or nb.shape[2] < 6:
+        raise ValueError(f"neighbours must have shape ({n}, M, >= 6), got {nb.shape}")
+    real = np.ones(nb.shape[:2], bool) if mask is None else np.asarray(mask) > 0.5
+    early = times <= horizon + 1e-9
+    pred = nb[:, :, None, :3] + nb[:, :, None, 3:6] * times[None, None, early, None]  # (N, M, S', 3)
+    gap = np.linalg.norm(pts[:, :, None, early, :] - pred[:, None], axis=-1)  # (N, P, M, S')
+    gap = np.where(real[:, None, :, None], gap, np.inf)
+    return gap.min(axis=(2, 3)) - margin
 
 
 def shield_choice(preference: np.ndarray, clearance: np.ndarray) -> np.ndarray:
@@ -158,7 +188,9 @@ class ShieldedController:
                                     np.stack([observations[a]["voxels"] for a in agents]),
                                     np.broadcast_to(np.arange(p), (n, p)), np.repeat(u[:, None], p, axis=1),
                                     horizon=self.horizon, margin=self.margin, config=self.config,
-                                    library=self.library, params=self._params)
+                                    library=self.library, params=self._params,
+                                    neighbours=np.stack([observations[a]["nodes"][1:] for a in agents]),
+                                    neighbour_mask=np.stack([observations[a]["mask"][1:] for a in agents]))
         choice = shield_choice(self._cos[k], clear)
         self.interventions += int((choice != k).sum())
         return {a: {"primitive": int(choice[i]), "refine": u[i].astype(np.float32)} for i, a in enumerate(agents)}

@@ -33,16 +33,18 @@ class PolicyController:
     Deterministic by default (the most likely primitive and its mean refinement).
     With ``shield=True`` the primitive is chosen among those that
     :func:`gym_uav_formation.shield.primitive_clearance` finds clear of the agent's own voxel map
-    (each with the refinement the policy gives it): the most likely safe one (deterministic) or a
+    (each with the refinement the policy gives it; with ``shield_neighbours`` also clear of the
+    other UAVs, predicted at constant velocity): the most likely safe one (deterministic) or a
     sample of the policy's distribution restricted to them; the clearest when none is safe. The
     shield reads only the observation, so the controller stays decentralized.
     """
 
     def __init__(self, policy, deterministic: bool = True, shield: bool = False, shield_horizon: float = 1.0,
-                 shield_margin: float = 0.3) -> None:
+                 shield_margin: float = 0.3, shield_neighbours: bool = True) -> None:
         self.policy = policy.eval()
         self.deterministic = deterministic
         self.shield, self.shield_horizon, self.shield_margin = bool(shield), float(shield_horizon), float(shield_margin)
+        self.shield_neighbours = bool(shield_neighbours)
         self.keys = [k for k in ("self", "voxels", "nodes", "edges", "mask")]
         self.interventions = 0
 
@@ -75,7 +77,9 @@ class PolicyController:
         means = dist.refine_mean(every).reshape(n, p, -1)
         dist.latent = latent
         clear = primitive_clearance(batch["self"][:, :3].numpy(), batch["voxels"].numpy(), np.arange(p),
-                                    means.clamp(-1, 1).numpy(), horizon=self.shield_horizon, margin=self.shield_margin)
+                                    means.clamp(-1, 1).numpy(), horizon=self.shield_horizon, margin=self.shield_margin,
+                                    neighbours=batch["nodes"][:, 1:].numpy() if self.shield_neighbours else None,
+                                    neighbour_mask=batch["mask"][:, 1:].numpy())
         logits = dist.distribution.logits
         if self.deterministic:
             k = shield_choice(logits.numpy(), clear)

@@ -11,7 +11,7 @@ from gym_uav_formation.planning import plan_primitives
 from gym_uav_formation.planning.primitives import PrimitiveLibrary, heading_rotation
 from gym_uav_formation.sensing import SensorConfig, VoxelSensor
 from gym_uav_formation.shield import ShieldedController, eroded_depth, point_clearance, primitive_clearance, shield_choice
-from gym_uav_formation.sim import World
+from gym_uav_formation.sim import World, load_crazyflie
 
 CFG = SensorConfig()
 
@@ -112,3 +112,29 @@ def test_shielding_fly_at_target_cuts_its_collisions():
     guarded = np.mean([_collisions(shielded, s) for s in (0, 1)])
     assert plain > 0.5  # the scene does make the straight flight collide
     assert guarded < 0.5 * plain
+
+
+def test_a_neighbour_on_a_collision_course_blocks_the_primitives_that_meet_it():
+    lib = PrimitiveLibrary()
+    vox = np.ones((1,) + CFG.image_shape, np.float32)  # nothing in view
+    vel = np.array([[2.0, 0.0, 0.0]])
+    prims, u = np.arange(lib.n_primitives), np.zeros((1, lib.n_primitives, 9))
+    free = primitive_clearance(vel, vox, prims, u)
+    assert (free > 0).all()
+    # a UAV 2 m ahead flying head-on at 2 m/s: they would meet within 0.5 s going straight
+    nb = np.zeros((1, 3, 10))
+    nb[0, 0, :6] = [2.0, 0.0, 0.0, -2.0, 0.0, 0.0]
+    clear = primitive_clearance(vel, vox, prims, u, neighbours=nb, neighbour_mask=np.array([[1.0, 0.0, 0.0]]))
+    straight, left = lib.index_of(2, 1), lib.index_of(4, 1)
+    assert clear[0, straight] < 0 < clear[0, left]
+    # an independent check of the straight candidate: the closest approach over the first 0.5 s
+    t = np.linspace(1.0 / 11, 1.0, 11)
+    t = t[t <= 0.5 + 1e-9]
+    traj = plan_primitives(np.zeros((1, 3)), vel, np.zeros((1, 3)), np.array([straight]), np.zeros((1, 9)), np.zeros(1),
+                           load_crazyflie(), library=lib)
+    own = traj.evaluate(t)[:, 0]
+    other = np.array([2.0, 0.0, 0.0]) + np.outer(t, [-2.0, 0.0, 0.0])
+    assert clear[0, straight] == pytest.approx(np.linalg.norm(own - other, axis=1).min() - 0.4)
+    # padded rows are ignored
+    masked = primitive_clearance(vel, vox, prims, u, neighbours=nb, neighbour_mask=np.zeros((1, 3)))
+    np.testing.assert_array_equal(masked, free)
