@@ -52,12 +52,17 @@ class Config:
     torch_threads: int = 2
     lambda_s: float = 1e-4  # the same reward as examples/train_mappo.py, for the value targets
     init: str = ""  # start from this checkpoint instead of a fresh policy
+    student_shield: bool = False  # fly the student behind its collision shield (as it is deployed)
 
 
 def parse() -> Config:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     for name, value in asdict(Config()).items():
-        ap.add_argument("--" + name.replace("_", "-"), type=type(value), default=value)
+        flag = "--" + name.replace("_", "-")
+        if isinstance(value, bool):
+            ap.add_argument(flag, action=argparse.BooleanOptionalAction, default=value)
+        else:
+            ap.add_argument(flag, type=type(value), default=value)
     cfg = Config(**vars(ap.parse_args()))
     if cfg.expert not in EXPERTS:
         ap.error(f"--expert must be one of {sorted(EXPERTS)}")
@@ -81,7 +86,7 @@ def main(cfg: Config) -> Path:
     for rnd in range(cfg.rounds):
         seeds = range(cfg.seed + rnd * cfg.episodes, cfg.seed + (rnd + 1) * cfg.episodes)
         beta = 1.0 if rnd < first_student_round else cfg.beta / 2 ** (rnd - first_student_round)
-        student = None if rnd < first_student_round else PolicyController(model.policy)
+        student = None if rnd < first_student_round else PolicyController(model.policy, shield=cfg.student_shield)
 
         def progress(seed: int, metrics: dict) -> None:
             keys = ("tracking_error_m", "collision_rate_pct", "formation_error_pct")
