@@ -14,7 +14,8 @@ For every UAV and candidate primitive (with the refinement the controller would 
    ``margin`` laterally and vertically, minus ``margin`` forward), and keep the worst: the
    clearance in metres along the heading. Ground rows, columns hidden behind a cylinder beside
    the UAV and obstacles count as occupied; samples outside the window (behind the sensor plane,
-   beyond its sides or depth) are unknown and count as free.
+   beyond its sides or depth) are unknown and count as free. An all-zero image (``sensing=None``,
+   or a kinematic UAV inside a cylinder) carries no map, so that UAV's obstacle term is skipped.
 
 Neighbours (optional, from the ``nodes`` rows of the observation): each other UAV is predicted
 at constant velocity, ``p_ij + v_j t``, over ``neighbour_horizon`` seconds (they replan too, so
@@ -110,8 +111,9 @@ def primitive_clearance(
     refine = np.asarray(refine, dtype=np.float64)
     if refine.shape != (n, p, 9):
         raise ValueError(f"refine must have shape ({n}, {p}, 9), got {refine.shape}")
-    if horizon <= 0 or samples < 2:
-        raise ValueError("horizon must be > 0 and samples >= 2")
+    _check_settings(horizon, margin)
+    if samples < 2:
+        raise ValueError(f"samples must be >= 2, got {samples}")
     params = load_crazyflie() if params is None else params
     v0 = np.repeat(velocity, p, axis=0)
     traj = plan_primitives(np.zeros_like(v0), v0, np.zeros_like(v0), prims.reshape(-1), np.clip(refine.reshape(-1, 9), -1, 1),
@@ -120,6 +122,8 @@ def primitive_clearance(
     pts = traj.evaluate(times).reshape(samples, n, p, 3).transpose(1, 2, 0, 3)  # (N, P, S, 3)
     depth = eroded_depth(voxels[:, 0], config, margin)
     clear = point_clearance(pts, depth, config).min(axis=-1)
+    blind = ~voxels.reshape(n, -1).any(axis=1)  # no map at all: nothing to check against
+    clear[blind] = np.inf
     if neighbours is not None:
         clear = np.minimum(clear, _neighbour_clearance(pts, times, neighbours, neighbour_mask, neighbour_margin,
                                                        neighbour_horizon))
@@ -139,6 +143,11 @@ def _neighbour_clearance(pts: np.ndarray, times: np.ndarray, neighbours: np.ndar
     gap = np.linalg.norm(pts[:, :, None, early, :] - pred[:, None], axis=-1)  # (N, P, M, S')
     gap = np.where(real[:, None, :, None], gap, np.inf)
     return gap.min(axis=(2, 3)) - margin
+
+
+def _check_settings(horizon: float, margin: float) -> None:
+    if not (np.isfinite(horizon) and horizon > 0) or not (np.isfinite(margin) and margin >= 0):
+        raise ValueError(f"shield horizon must be > 0 s and margin >= 0 m, got horizon={horizon!r}, margin={margin!r}")
 
 
 def shield_choice(preference: np.ndarray, clearance: np.ndarray) -> np.ndarray:
@@ -164,6 +173,7 @@ class ShieldedController:
 
     def __init__(self, inner: Any, horizon: float = 1.0, margin: float = 0.3, config: SensorConfig = SensorConfig(),
                  library: Optional[PrimitiveLibrary] = None) -> None:
+        _check_settings(horizon, margin)
         self.inner, self.horizon, self.margin, self.config = inner, float(horizon), float(margin), config
         self.library = library or PrimitiveLibrary()
         ends = self.library.local_endpoints()

@@ -41,6 +41,10 @@ class PolicyController:
 
     def __init__(self, policy, deterministic: bool = True, shield: bool = False, shield_horizon: float = 1.0,
                  shield_margin: float = 0.3, shield_neighbours: bool = True) -> None:
+        if shield:
+            from gym_uav_formation.shield import _check_settings
+
+            _check_settings(shield_horizon, shield_margin)
         self.policy = policy.eval()
         self.deterministic = deterministic
         self.shield, self.shield_horizon, self.shield_margin = bool(shield), float(shield_horizon), float(shield_margin)
@@ -97,7 +101,7 @@ class PolicyController:
 
 def load_policy(path: str | Path, deterministic: bool = True, **kwargs: Any) -> PolicyController:
     """Load any checkpoint saved by :class:`policies.mappo.MAPPO` (``.zip``); ``kwargs`` go to
-    :class:`PolicyController` (``shield``, ``shield_horizon``, ``shield_margin``)."""
+    :class:`PolicyController` (``shield``, ``shield_horizon``, ``shield_margin``, ``shield_neighbours``)."""
     from policies.mappo import MAPPO
 
     model = MAPPO.load(str(path), device="cpu")

@@ -88,6 +88,19 @@ def test_safe_means_clear_of_the_true_cylinders_inside_the_window():
                         assert world_pts[:, 2].min() > 0.1  # the ground counts as occupied too
 
 
+def test_an_image_without_a_map_skips_the_obstacle_term():
+    """sensing=None gives all-zero voxels (which would read as 'blocked everywhere'): no obstacle check."""
+    clear = primitive_clearance(np.array([[2.0, 0, 0]]), np.zeros((1,) + CFG.image_shape), np.arange(15), np.zeros((1, 15, 9)))
+    assert np.isinf(clear).all()
+
+
+def test_bad_settings_raise():
+    with pytest.raises(ValueError, match="horizon"):
+        ShieldedController(FlyAtTargetController(), horizon=0.0)
+    with pytest.raises(ValueError, match="margin"):
+        ShieldedController(FlyAtTargetController(), margin=float("nan"))
+
+
 def test_primitive_clearance_rejects_bad_shapes():
     with pytest.raises(ValueError, match="voxels"):
         primitive_clearance(np.zeros((2, 3)), np.zeros((2, 3, 10, 10)), np.arange(15), np.zeros((2, 15, 9)))
