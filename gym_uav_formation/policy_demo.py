@@ -24,10 +24,10 @@ def run_policy_demo(out: str = "outputs", seed: int = 0, scenario: str = "paper-
     env.close()
     if verbose:
         keys = ("tracking_error_m", "collision_rate_pct", "min_obstacle_distance_m", "min_uav_distance_m",
-                "formation_error_pct", "path_length_m", "duration_s")
+                "formation_error_pct", "path_length_m", "duration_s", "alive_pct")
         print("| " + " | ".join(keys) + " |\n|" + "---|" * len(keys))
         print("| " + " | ".join(f"{metrics[k]:.3g}" for k in keys) + " |")
-        print(f"pretrained MAPPO on {scenario} ({dynamics}), seed {seed}: wrote {folder}/policy_episode.mp4 and "
+        print(f"pretrained MAPPO (with its collision shield) on {scenario} ({dynamics}), seed {seed}: wrote {folder}/policy_episode.mp4 and "
               f"{folder}/policy_episode_topdown.png")
     return metrics
 
