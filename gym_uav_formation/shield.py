@@ -177,7 +177,8 @@ class ShieldedController:
         self.inner, self.horizon, self.margin, self.config = inner, float(horizon), float(margin), config
         self.library = library or PrimitiveLibrary()
         ends = self.library.local_endpoints()
-        self._cos = (ends / np.linalg.norm(ends, axis=1, keepdims=True)) @ (ends / np.linalg.norm(ends, axis=1, keepdims=True)).T
+        dirs = ends / np.linalg.norm(ends, axis=1, keepdims=True)
+        self._cos = dirs @ dirs.T  # (P, P) cosine between primitive directions
         self._params = load_crazyflie()
         self.interventions = 0
 
@@ -196,7 +197,7 @@ class ShieldedController:
         n, p = len(agents), self.library.n_primitives
         clear = primitive_clearance(np.stack([observations[a]["self"][:3] for a in agents]),
                                     np.stack([observations[a]["voxels"] for a in agents]),
-                                    np.broadcast_to(np.arange(p), (n, p)), np.repeat(u[:, None], p, axis=1),
+                                    np.arange(p), np.repeat(u[:, None], p, axis=1),
                                     horizon=self.horizon, margin=self.margin, config=self.config,
                                     library=self.library, params=self._params,
                                     neighbours=np.stack([observations[a]["nodes"][1:] for a in agents]),

@@ -41,10 +41,13 @@ class PolicyController:
 
     def __init__(self, policy, deterministic: bool = True, shield: bool = False, shield_horizon: float = 1.0,
                  shield_margin: float = 0.3, shield_neighbours: bool = True) -> None:
+        self._shield_params = None
         if shield:
             from gym_uav_formation.shield import _check_settings
+            from gym_uav_formation.sim.crazyflie import load_crazyflie
 
             _check_settings(shield_horizon, shield_margin)
+            self._shield_params = load_crazyflie()  # the planner's limits, parsed once
         self.policy = policy.eval()
         self.deterministic = deterministic
         self.shield, self.shield_horizon, self.shield_margin = bool(shield), float(shield_horizon), float(shield_margin)
@@ -74,14 +77,10 @@ class PolicyController:
     def _shielded(self, dist, batch: dict[str, torch.Tensor]) -> np.ndarray:
         from gym_uav_formation.shield import primitive_clearance, shield_choice
 
-        n, p = batch["self"].shape[0], dist.n_primitives
-        every = torch.arange(p).repeat(n)  # (n * p,) each agent's candidates, agent-major
-        latent = dist.latent
-        dist.latent = latent.repeat_interleave(p, dim=0)
-        means = dist.refine_mean(every).reshape(n, p, -1)
-        dist.latent = latent
-        clear = primitive_clearance(batch["self"][:, :3].numpy(), batch["voxels"].numpy(), np.arange(p),
+        means = dist.refine_means_all()  # (n, K, 9): the refinement the policy would give each primitive
+        clear = primitive_clearance(batch["self"][:, :3].numpy(), batch["voxels"].numpy(), np.arange(dist.n_primitives),
                                     means.clamp(-1, 1).numpy(), horizon=self.shield_horizon, margin=self.shield_margin,
+                                    params=self._shield_params,
                                     neighbours=batch["nodes"][:, 1:].numpy() if self.shield_neighbours else None,
                                     neighbour_mask=batch["mask"][:, 1:].numpy())
         logits = dist.distribution.logits
@@ -95,6 +94,7 @@ class PolicyController:
             k[none] = clear[none].argmax(axis=1)
         self.interventions += int((k != logits.argmax(dim=1).numpy()).sum())
         kt = torch.as_tensor(k, dtype=torch.long)
+        # the chosen primitive's mean as mode() computes it (the same numbers as the unshielded path)
         u = dist.refine_mean(kt) if self.deterministic else dist.refine_distribution(kt).sample()
         return torch.cat([kt.to(u.dtype)[:, None], u], dim=1).numpy()
 

@@ -128,6 +128,14 @@ class HybridActionDistribution(Distribution):
         assert self.latent is not None and self.embedding is not None and self.refine_net is not None
         return self.refine_net(torch.cat([self.embedding(primitive), self.latent], dim=-1))
 
+    def refine_means_all(self) -> torch.Tensor:
+        """Gaussian means for every primitive of every row: ``(B, K, refine_dim)``."""
+        assert self.latent is not None and self.embedding is not None and self.refine_net is not None
+        b, k = self.latent.shape[0], self.n_primitives
+        every = torch.arange(k, device=self.latent.device).repeat(b)  # row-major: row i's K candidates together
+        flat = self.refine_net(torch.cat([self.embedding(every), self.latent.repeat_interleave(k, dim=0)], dim=-1))
+        return flat.reshape(b, k, -1)
+
     def refine_distribution(self, primitive: torch.Tensor) -> Normal:
         """``pi_p(. | s, k)`` as a torch ``Normal`` of batch shape ``(B, refine_dim)``."""
         mean = self.refine_mean(primitive)

@@ -124,6 +124,14 @@ def test_mode_is_deterministic_and_is_the_argmax_mean() -> None:
     assert torch.equal(dist.actions_from_params(logits_net(latent), latent, deterministic=True), a)
 
 
+def test_refine_means_all_matches_one_primitive_at_a_time() -> None:
+    dist, _, latent = build()
+    every = dist.refine_means_all()
+    assert every.shape == (latent.shape[0], K, R)
+    for k in range(K):
+        torch.testing.assert_close(every[:, k], dist.refine_mean(torch.full((latent.shape[0],), k)))
+
+
 def test_sample_log_prob_consistency() -> None:
     dist, modules, latent = build(batch=64)
     logits_net = modules[0]
