@@ -13,7 +13,6 @@ Writes <out>/final.zip (a MAPPO checkpoint), <out>/bc_log.json and <out>/config.
 
 from __future__ import annotations
 
-import argparse
 import functools
 import json
 import time
@@ -22,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from _config import config_parser
 
 from gym_uav_formation.baselines import IAPFController, VRBController
 from gym_uav_formation.rewards import RewardConfig
@@ -56,13 +56,7 @@ class Config:
 
 
 def parse() -> Config:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    for name, value in asdict(Config()).items():
-        flag = "--" + name.replace("_", "-")
-        if isinstance(value, bool):
-            ap.add_argument(flag, action=argparse.BooleanOptionalAction, default=value)
-        else:
-            ap.add_argument(flag, type=type(value), default=value)
+    ap = config_parser(Config, __doc__.splitlines()[0])
     cfg = Config(**vars(ap.parse_args()))
     if cfg.expert not in EXPERTS:
         ap.error(f"--expert must be one of {sorted(EXPERTS)}")

@@ -9,7 +9,6 @@ and <out>/training_curve.png. ``--resume <zip>`` continues from a checkpoint.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import time
@@ -19,6 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
+from _config import config_parser
 from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.logger import configure
 
@@ -53,13 +53,7 @@ class Config:
 
 
 def parse() -> Config:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    for name, value in asdict(Config()).items():
-        flag = "--" + name.replace("_", "-")
-        if isinstance(value, bool):
-            ap.add_argument(flag, action=argparse.BooleanOptionalAction, default=value)
-        else:
-            ap.add_argument(flag, type=type(value), default=value)
+    ap = config_parser(Config, __doc__.splitlines()[0])
     return Config(**vars(ap.parse_args()))
 
 

@@ -20,6 +20,7 @@ def test_training_scripts_parse_boolean_flags(monkeypatch):
     import pytest
 
     pytest.importorskip("stable_baselines3")
+    monkeypatch.syspath_prepend(str(ROOT / "examples"))  # as `python examples/x.py` has it, for _config
 
     def load(name):
         spec = importlib.util.spec_from_file_location(name, ROOT / "examples" / f"{name}.py")
