@@ -22,6 +22,8 @@ counted by ``contacts``), ``contact_ti`` the simulator's "UAV ``i`` touched anyt
 | `formation_error_pct` | % | `mean_t 100 f(P_t) / ||L_des||_F^2`, `f = ||L(P_t) - L_des||_F^2` (graph Laplacian); `nan` without template | For. Err. |
 | `path_length_m` | m | `mean_i sum_t ||p_(t+1)i - p_ti||` | |
 | `path_length_per_uav_m` | m, `(N,)` | `sum_t ||p_(t+1)i - p_ti||` per UAV | |
+| `target_path_length_m` | m | `sum_t ||p0_(t+1) - p0_t||` | |
+| `path_ratio` | - | `mean_{i alive at end} path_i / target_path_length_m`: 1 when the swarm keeps pace, about 2 when it circles its slots; `nan` if the target did not move or no UAV is alive | |
 | `mean_speed_mps` | m/s | `mean_{t,i} ||v_ti||` if velocities are recorded, else `path_length_m / duration_s` | |
 | `duration_s` | s | `times[-1] - times[0]` | |
 | `num_steps`, `num_uavs` | - | `T`, `N` | |
@@ -57,6 +59,8 @@ METRIC_UNITS: Dict[str, str] = {
     "formation_error_pct": "%",
     "path_length_m": "m",
     "path_length_per_uav_m": "m",
+    "target_path_length_m": "m",
+    "path_ratio": "",
     "mean_speed_mps": "m/s",
     "duration_s": "s",
     "num_steps": "",
@@ -84,6 +88,9 @@ class EpisodeRecord:
         Desired formation, fixed or per step (formation switching); ``None`` makes
         ``formation_error_pct`` ``nan``.
     velocities : ``(T, N, 3)`` m/s or None.
+    alive : ``(N,)`` bool or None
+        Which UAVs are alive at the end of the episode (``path_ratio`` averages over them);
+        ``None``: all of them.
     """
 
     times: np.ndarray
@@ -93,6 +100,7 @@ class EpisodeRecord:
     field: Optional[CylinderField] = None
     template: Optional[np.ndarray] = None
     velocities: Optional[np.ndarray] = None
+    alive: Optional[np.ndarray] = None
 
     def __post_init__(self) -> None:
         t = np.asarray(self.times, dtype=np.float64).reshape(-1)
@@ -119,10 +127,15 @@ class EpisodeRecord:
             vel = np.asarray(self.velocities, dtype=np.float64)
             if vel.shape != pos.shape:
                 raise ValueError(f"velocities must be (T, N, 3) = {pos.shape}, got {vel.shape}")
+        alive = None
+        if self.alive is not None:
+            alive = np.asarray(self.alive, dtype=bool).reshape(-1)
+            if alive.shape != (pos.shape[1],):
+                raise ValueError(f"alive must be (N,) = ({pos.shape[1]},), got {alive.shape}")
         fld = self.field
         if fld is not None and not isinstance(fld, CylinderField):
             fld = CylinderField(np.asarray(fld, dtype=np.float64))
-        for name, value in (("times", t), ("positions", pos), ("target_positions", tgt), ("contacts", ct), ("template", tpl), ("velocities", vel), ("field", fld)):
+        for name, value in (("times", t), ("positions", pos), ("target_positions", tgt), ("contacts", ct), ("template", tpl), ("velocities", vel), ("field", fld), ("alive", alive)):
             object.__setattr__(self, name, value)
 
     @property
@@ -212,6 +225,11 @@ def compute_metrics(record: EpisodeRecord, *, formation_error_percent_fn: Option
     per_uav = np.linalg.norm(np.diff(pos, axis=0), axis=2).sum(axis=0) if t_steps > 1 else np.zeros(n)
     out["path_length_m"] = float(per_uav.mean())
     out["path_length_per_uav_m"] = per_uav
+    tgt = record.target_positions
+    target_path = float(np.linalg.norm(np.diff(tgt, axis=0), axis=1).sum()) if t_steps > 1 else 0.0
+    out["target_path_length_m"] = target_path
+    alive = np.ones(n, dtype=bool) if record.alive is None else record.alive
+    out["path_ratio"] = float(per_uav[alive].mean() / target_path) if (target_path > 0 and alive.any()) else float("nan")
     duration = float(record.times[-1] - record.times[0])
     if record.velocities is not None:
         out["mean_speed_mps"] = float(np.linalg.norm(record.velocities, axis=2).mean())

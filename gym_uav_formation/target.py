@@ -166,6 +166,10 @@ class SinusoidTarget(TargetMotion):
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
 
 
+DEFAULT_WAYPOINTS = ((5.0, 0.0, 1.5), (25.0, 8.0, 1.5), (45.0, -8.0, 2.0), (65.0, 8.0, 1.5), (90.0, 0.0, 1.5))
+"""The default course of :class:`WaypointTarget` (m): a zig-zag along the field, climbing 0.5 m midway."""
+
+
 class WaypointTarget(TargetMotion):
     """Constant speed along a C2 curve through the waypoints.
 
@@ -189,6 +193,8 @@ class WaypointTarget(TargetMotion):
 
     Args:
         waypoints: (K, 3) positions [m], K >= 2, consecutive waypoints distinct (> 1e-9 m apart).
+            Default :data:`DEFAULT_WAYPOINTS`: a zig-zag across the paper's 100 m x 40 m field from the
+            sinusoid's start ``(5, 0, 1.5)``, so ``target="waypoints"`` works without arguments.
         speed: constant path speed [m/s], > 0.
         n_sub: arc-length table sub-intervals per spline segment (accuracy/speed trade-off), >= 1.
         newton_iterations: maximum Newton iterations of the arc-length inversion, >= 1.
@@ -200,12 +206,12 @@ class WaypointTarget(TargetMotion):
 
     def __init__(
         self,
-        waypoints: Any,
+        waypoints: Any = None,
         speed: float = 1.0,
         n_sub: int = 32,
         newton_iterations: int = 8,
     ) -> None:
-        wp = np.array(waypoints, dtype=float)
+        wp = np.array(DEFAULT_WAYPOINTS if waypoints is None else waypoints, dtype=float)
         if wp.ndim != 2 or wp.shape[1] != 3:
             raise ValueError(f"waypoints must have shape (K, 3), got {wp.shape}")
         if not np.all(np.isfinite(wp)):

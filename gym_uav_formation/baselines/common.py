@@ -3,9 +3,12 @@
 Every baseline computes, per UAV, a *goal*: where it wants to be one decision from now and with
 which velocity (world frame). :class:`PrimitiveMapper` turns that into the policy's action space
 (a primitive index and its 9-number refinement) by search: for each UAV it plans candidate
-refinements of all 15 primitives with the env's own planner (angles pointed at the goal, a few
-distances, terminal velocity = the goal velocity or zero) and keeps the one whose reference after
-``decision_period`` lands closest to the goal. So every method flies through the same planner,
+refinements of all 15 primitives with the env's own planner (angles pointed at the goal, segment
+lengths that are multiples of the distance to the goal, terminal velocity = the goal velocity or a
+fraction of it) and keeps the one whose reference after ``decision_period`` lands closest to the
+goal. Under the env's mean-speed timing rule a segment that ends *at* the goal with the goal
+velocity takes about one decision when the UAV already flies at that speed, so the search can hit
+the goal instead of falling short of it. So every method flies through the same planner,
 physics and controller as the learned policy, and none gets a finer action than it has.
 """
 
@@ -37,7 +40,9 @@ class PrimitiveMapper:
 
     Args:
         env: the :class:`~gym_uav_formation.envs.FormationTrackingEnv` whose planner is used.
-        distance_levels: refinement values ``u0`` of the planning distance tried per primitive.
+        goal_distance_ratios: segment lengths tried per primitive, as multiples of the distance to
+            the goal (clipped into the refinement's distance range).
+        distance_levels: further refinement values ``u0`` of the planning distance (absolute lengths).
         velocity_scales: multiples of the goal velocity tried as terminal velocity.
         velocity_weight: weight [s^2] of the velocity miss against the position miss (m^2).
         obstacle_margin: if set [m], candidates whose reference passes within this clearance of a
@@ -50,8 +55,9 @@ class PrimitiveMapper:
             direction, plus its neighbour cells (``"neighbours"``), or of all of them (``"all"``).
     """
 
-    def __init__(self, env, distance_levels: Sequence[float] = (-1.0, -0.5, 0.0, 0.5, 1.0),
-                 velocity_scales: Sequence[float] = (1.0, 0.0), velocity_weight: float = 0.1,
+    def __init__(self, env, goal_distance_ratios: Sequence[float] = (1.0, 2.0, 4.0, 8.0),
+                 distance_levels: Sequence[float] = (), velocity_scales: Sequence[float] = (1.0, 0.5),
+                 velocity_weight: float = 0.1,
                  obstacle_margin: Optional[float] = None, neighbour_margin: Optional[float] = None,
                  safety_weight: float = 100.0, check_horizon: float = 1.0, primitives: str = "all") -> None:
         if primitives not in ("all", "nearest", "neighbours"):
@@ -61,7 +67,10 @@ class PrimitiveMapper:
         self.library: PrimitiveLibrary = env.library
         self.limits = resolve_limits(env.world.params)
         self.bounds = RefinementBounds.from_params(library=self.library, limits=self.limits)
+        self.goal_distance_ratios = np.asarray(goal_distance_ratios, dtype=float)
         self.distance_levels = np.asarray(distance_levels, dtype=float)
+        if self.goal_distance_ratios.size + self.distance_levels.size == 0:
+            raise ValueError("give at least one goal distance ratio or distance level")
         self.velocity_scales = np.asarray(velocity_scales, dtype=float)
         self.velocity_weight = float(velocity_weight)
         self.obstacle_margin, self.neighbour_margin = obstacle_margin, neighbour_margin
@@ -77,9 +86,13 @@ class PrimitiveMapper:
         el = np.arctan2(direction_h[:, 2], np.linalg.norm(direction_h[:, :2], axis=1))
         u_az = np.clip((az[:, None] - self._azim[None]) / max(self.bounds.delta_phi, 1e-9), -1, 1)  # (N, K)
         u_el = np.clip((el[:, None] - self._elev[None]) / max(self.bounds.delta_theta, 1e-9), -1, 1)
-        nd, nv = len(self.distance_levels), len(self.velocity_scales)
+        goal_dist = np.linalg.norm(direction_h, axis=1)
+        u_d = np.clip((self.goal_distance_ratios[None] * goal_dist[:, None] - self.library.radius)
+                      / max(self.bounds.delta_d, 1e-9), -1, 1)  # (N, R)
+        u_d = np.concatenate([u_d, np.broadcast_to(self.distance_levels, (n, len(self.distance_levels)))], axis=1)
+        nd, nv = u_d.shape[1], len(self.velocity_scales)
         refine = np.zeros((n, k, nd, nv, 9))
-        refine[..., 0] = self.distance_levels[None, None, :, None]
+        refine[..., 0] = u_d[:, None, :, None]
         refine[..., 1] = u_el[:, :, None, None]
         refine[..., 2] = u_az[:, :, None, None]
         vel = goal_vel_h[:, None, None, None, :] * self.velocity_scales[None, None, None, :, None] / self.bounds.max_speed
@@ -115,7 +128,8 @@ class PrimitiveMapper:
         c = index.shape[1]
         rep = lambda x: np.repeat(x, c, axis=0)  # noqa: E731
         traj = plan_primitives(rep(s.pos), rep(s.vel), rep(env.last_acceleration), index.reshape(-1),
-                               refine.reshape(-1, 9), rep(heading), self.limits, library=self.library, bounds=self.bounds)
+                               refine.reshape(-1, 9), rep(heading), self.limits, bounds=self.bounds,
+                               **env.planner_kwargs)
         dt = env.decision_period
         p = traj.evaluate(dt, order=0).reshape(n, c, 3)
         v = traj.evaluate(dt, order=1).reshape(n, c, 3)

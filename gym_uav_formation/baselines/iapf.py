@@ -69,7 +69,9 @@ class IAPFController:
         to_slot = target + template - pos
         dist = np.linalg.norm(to_slot, axis=1)
         field = env.world.obstacles.data
-        vel = est_v + self.attraction * to_slot
+        # attraction to the slot as it is now: flying est_v already follows the slot's motion, and
+        # pulling towards the slot one decision ahead on top of it would settle a decision ahead
+        vel = est_v + self.attraction * (to_slot - est_v * dt)
         vel = vel + obstacle_repulsion(pos, field, self.influence, self.repulsion, goal_distance=dist)
         vel = vel + neighbour_repulsion(pos, env.alive, self.safe_distance, self.neighbour_gain)
         stuck = (np.linalg.norm(vel - est_v, axis=1) < self.stuck_speed) & (dist > self.stuck_distance)

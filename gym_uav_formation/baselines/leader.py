@@ -48,7 +48,8 @@ class LeaderFollowerController:
         goal = s.pos[leader] + s.vel[leader] * dt + (template - template[leader])
         goal[leader] = leader_goal
         goal_vel[leader] = est_v
-        vel = clip_norm(goal_vel + self.gain * (goal - s.pos), self.max_speed)
+        # the goals are a decision ahead: the gain acts on what flying goal_vel for dt leaves over
+        vel = clip_norm(goal_vel + self.gain * (goal - s.pos - goal_vel * dt), self.max_speed)
         return s.pos + vel * dt, vel
 
     def act(self, observations: dict) -> ActionDict:

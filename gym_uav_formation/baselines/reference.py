@@ -10,7 +10,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from gym_uav_formation.planning import PrimitiveLibrary
+from gym_uav_formation.planning import PrimitiveLibrary, RefinementBounds
 
 ActionDict = dict[str, dict[str, Any]]
 
@@ -33,30 +33,61 @@ class RandomController:
 
 
 class FlyAtTargetController:
-    """Straight at the estimated target: the primitive nearest its direction, arriving with its velocity.
+    """Straight at the estimated target, leading it: the naive reference a learned policy must beat.
 
     Uses only the agent's own observation (``p_i0`` and ``v_i0`` in the heading frame) and no
-    formation or obstacle information: the naive reference a learned policy must beat.
+    formation or obstacle information. Each decision it asks for a terminal velocity of the
+    target's velocity plus ``gain`` times the offset to the target (at most ``max_speed``, default the
+    refinement's bound) and a segment that ends where the target will be when the segment ends
+    (the env's mean-speed timing rule ``T = 2 D / (|v0| + |v_T|)``, solved for ``D`` by a few
+    fixed-point steps), on the primitive nearest that direction with its angles refined onto it.
+
+    Args:
+        library: the env's primitive library (default ``PrimitiveLibrary()``).
+        bounds: refinement bounds (default :meth:`RefinementBounds.from_params` of the library).
+        gain: closing gain on the offset to the target [1/s].
+        max_speed: terminal speed bound [m/s]; default ``bounds.max_speed``.
+        lead_iterations: fixed-point steps of the lead distance.
     """
 
-    def __init__(self, library: Optional[PrimitiveLibrary] = None, max_speed: float = 3.75) -> None:
+    def __init__(self, library: Optional[PrimitiveLibrary] = None, bounds: Optional[RefinementBounds] = None,
+                 gain: float = 0.5, max_speed: Optional[float] = None, lead_iterations: int = 3) -> None:
         self.library = library or PrimitiveLibrary()
+        self.bounds = bounds or RefinementBounds.from_params(library=self.library)
+        elev, azim = self.library.angles(np.arange(self.library.n_primitives))
+        self._elev, self._azim = elev, azim
         ends = self.library.local_endpoints()
         self.directions = ends / np.linalg.norm(ends, axis=1, keepdims=True)
-        self.max_speed = max_speed
+        self.gain = float(gain)
+        self.max_speed = self.bounds.max_speed if max_speed is None else min(float(max_speed), self.bounds.max_speed)
+        self.lead_iterations = int(lead_iterations)
 
     def reset(self, env_info: Optional[dict] = None) -> None:
         pass
 
     def act(self, observations: dict) -> ActionDict:
         out = {}
+        b, radius = self.bounds, self.library.radius
+        d_lo, d_hi = radius - b.delta_d, radius + b.delta_d
         for a, o in observations.items():
             s = o["self"]
-            v, p_to_target, v_rel = s[0:3], s[3:6], s[6:9]
-            d = float(np.linalg.norm(p_to_target))
-            k = int(np.argmax(self.directions @ (p_to_target / max(d, 1e-9))))
+            v, p_to_target, v_rel = s[0:3].astype(float), s[3:6].astype(float), s[6:9].astype(float)
+            v_target = v - v_rel
+            v_end = v_target + self.gain * p_to_target
+            v_end *= min(1.0, self.max_speed / max(np.linalg.norm(v_end), 1e-9))
+            speed = np.linalg.norm(v) + np.linalg.norm(v_end)
+            aim = p_to_target
+            for _ in range(self.lead_iterations):  # where the target is when the segment ends
+                dist = float(np.clip(np.linalg.norm(aim), d_lo, d_hi))
+                aim = p_to_target + v_target * (2.0 * dist / max(speed, 1e-9))
+            dist = float(np.clip(np.linalg.norm(aim), d_lo, d_hi))
+            unit = aim / max(np.linalg.norm(aim), 1e-9)
+            k = int(np.argmax(self.directions @ unit))
+            az, el = np.arctan2(unit[1], unit[0]), np.arctan2(unit[2], np.linalg.norm(unit[:2]))
             refine = np.zeros(9, np.float32)
-            refine[0] = np.clip((d - self.library.radius) / (0.5 * self.library.radius), -1, 1)
-            refine[3:6] = np.clip((v - v_rel) / self.max_speed, -1, 1)  # the target's velocity
+            refine[0] = np.clip((dist - radius) / max(b.delta_d, 1e-9), -1, 1)
+            refine[1] = np.clip((el - self._elev[k]) / max(b.delta_theta, 1e-9), -1, 1)
+            refine[2] = np.clip((az - self._azim[k]) / max(b.delta_phi, 1e-9), -1, 1)
+            refine[3:6] = v_end / max(b.max_speed, 1e-9)
             out[a] = {"primitive": k, "refine": refine}
         return out

@@ -69,7 +69,9 @@ class VRBController:
         slots = self.slots()
         field = env.world.obstacles.data
         goal = self._detour(pos, slots, field) if len(field) else slots
-        vel = clip_norm(env.estimator.velocity + self.gain * (goal - pos), self.max_speed)
+        est_v = np.asarray(env.estimator.velocity, dtype=float)
+        # goal is a decision ahead: the gain acts on the offset left after flying est_v for dt
+        vel = clip_norm(est_v + self.gain * (goal - pos - est_v * dt), self.max_speed)
         return pos + vel * dt, vel
 
     def _detour(self, pos: np.ndarray, slots: np.ndarray, field: np.ndarray) -> np.ndarray:

@@ -15,7 +15,7 @@ from gym_uav_formation.distance import signed_distance
 from gym_uav_formation.estimation import TargetEstimator
 from gym_uav_formation.formation import FormationSchedule, conflict_intensity, formation_error_and_gradient, formation_error_percent
 from gym_uav_formation.metrics import EpisodeRecord, compute_metrics
-from gym_uav_formation.planning import PrimitiveLibrary, plan_primitives
+from gym_uav_formation.planning import TIMINGS, PrimitiveLibrary, plan_primitives
 from gym_uav_formation.rewards import RewardConfig, compute_reward, sample_times
 from gym_uav_formation.sensing import SensorConfig, VoxelSensor, sensor_heading
 from gym_uav_formation.envs.scenarios import scenario_kwargs
@@ -129,6 +129,7 @@ class FormationTrackingEnv(ParallelEnv):
         max_steps: int = 400,
         max_cycles: Optional[int] = None,
         decision_period: float = 0.5,
+        segment_timing: str = "mean-speed",
         dynamics: str = "pybullet",
         sensing: Optional[str] = "analytic",
         sensor: Optional[SensorConfig] = None,
@@ -165,6 +166,11 @@ class FormationTrackingEnv(ParallelEnv):
             max_steps: truncation after this many decisions.
             max_cycles: PettingZoo's name for ``max_steps``; overrides it when given.
             decision_period: simulated seconds per step (default 0.5 s = 24 control ticks).
+            segment_timing: the planner's duration rule for each primitive's quintic
+                (:func:`gym_uav_formation.planning.nominal_duration`): ``"mean-speed"`` (the segment's
+                mean speed is the mean of its boundary speeds, so the refined terminal velocity sets
+                the speed) or ``"nominal"`` (the rule before 2026-12: every segment at about half
+                the speed limit).
             dynamics: ``"pybullet"`` (rotor physics) or ``"kinematic"`` (exact reference following).
             sensing: ``"analytic"``, ``"pybullet"`` or ``None`` (voxels are zeros).
             sensor: full sensor configuration (its ``backend`` is replaced by ``sensing``).
@@ -213,6 +219,8 @@ class FormationTrackingEnv(ParallelEnv):
             raise ValueError(f"decision_period={decision_period} s must be a whole number of control ticks (1/{ctrl_hz} s)")
         if sensing not in (None, "analytic", "pybullet"):
             raise ValueError(f"sensing must be 'analytic', 'pybullet' or None, got {sensing!r}")
+        if segment_timing not in TIMINGS:
+            raise ValueError(f"segment_timing must be one of {TIMINGS}, got {segment_timing!r}")
         if reward_sample not in ("planned", "flown"):
             raise ValueError(f"reward_sample must be 'planned' or 'flown', got {reward_sample!r}")
         if render_mode == "human" and not display_available():
@@ -238,6 +246,7 @@ class FormationTrackingEnv(ParallelEnv):
         self.start_jitter = float(start_jitter)
         self.min_altitude, self.max_altitude, self.bounds_margin = float(min_altitude), float(max_altitude), float(bounds_margin)
         self.library = PrimitiveLibrary()
+        self.segment_timing = segment_timing
         self.render_mode, self.render_size, self.camera = render_mode, tuple(render_size), camera
         self.sensor = None
         sensor_cfg = sensor or SensorConfig()
@@ -377,7 +386,7 @@ class FormationTrackingEnv(ParallelEnv):
         index, refine = self._parse_actions(actions)
         world, s = self.world, self.world.state
         heading = self._headings(s)
-        traj = plan_primitives(s.pos, s.vel, self._acc, index, refine, heading, world.params, library=self.library)
+        traj = plan_primitives(s.pos, s.vel, self._acc, index, refine, heading, world.params, **self.planner_kwargs)
 
         t0 = self.time
         taus = np.arange(1, self.ticks_per_step + 1) * world.ctrl_dt
@@ -442,6 +451,11 @@ class FormationTrackingEnv(ParallelEnv):
         if not np.isfinite(self.target.duration):  # an unbounded course: only max_steps ends it
             return self.max_steps
         return min(self.max_steps, int(np.ceil(self.target.duration / self.decision_period - 1e-9)))
+
+    @property
+    def planner_kwargs(self) -> dict:
+        """Keywords of :func:`~gym_uav_formation.planning.plan_primitives` that reproduce this env's planning."""
+        return {"library": self.library, "timing": self.segment_timing}
 
     def headings(self) -> np.ndarray:
         """(N,) heading-frame yaw of every UAV [rad]: the frame of its observation and action."""
@@ -576,7 +590,7 @@ class FormationTrackingEnv(ParallelEnv):
         rec = EpisodeRecord(times=np.asarray(r["times"]), positions=np.asarray(r["positions"]),
                             target_positions=np.asarray(r["targets"]), contacts=np.asarray(r["contacts"]),
                             field=self.world.obstacles, template=np.asarray(r["templates"]),
-                            velocities=np.asarray(r["velocities"]))
+                            velocities=np.asarray(r["velocities"]), alive=self.alive)
         out = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in compute_metrics(rec).items()}
         # how much of the course was flown, and by how many: low collision rates of swarms that
         # crash early are otherwise easy to misread

@@ -66,6 +66,12 @@ def _common(p: argparse.ArgumentParser, seeds_default: Optional[str] = None, ste
     p.add_argument("--max-steps", type=int, default=steps)
     p.add_argument("--sensing", default=None, choices=("analytic", "pybullet", "none"),
                    help="voxel sensing backend (default: the env's, analytic); none = zeros, fastest")
+    p.add_argument("--num-obstacles", type=int, default=None,
+                   help="random cylinders instead of the scenario's density (0 = an empty world)")
+    p.add_argument("--target", default=None, choices=("sinusoid", "waypoints", "random"),
+                   help="target motion instead of the scenario's")
+    p.add_argument("--segment-timing", default=None, choices=("mean-speed", "nominal"),
+                   help="the planner's duration rule (default: the env's, mean-speed)")
     p.add_argument("--workers", type=int, default=None, help="parallel processes (default: min(cores, episodes))")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -87,7 +93,11 @@ def _seeds(args, parser) -> list[int]:
 
 
 def _env_kwargs(args) -> dict:
-    return {} if args.sensing is None else {"sensing": None if args.sensing == "none" else args.sensing}
+    out = {} if args.sensing is None else {"sensing": None if args.sensing == "none" else args.sensing}
+    for key in ("num_obstacles", "target", "segment_timing"):
+        if getattr(args, key, None) is not None:
+            out[key] = getattr(args, key)
+    return out
 
 
 def _config(args, parser, scenario: str, controller: str, seeds: list[int], num_uavs: Optional[int] = None,

@@ -30,6 +30,7 @@ TABLE_I_COLUMNS: dict[str, str] = {
     "mean_obstacle_distance_m": "Obs. Dist. (m)",
     "mean_uav_distance_m": "UAV Dist. (m)",
     "formation_error_pct": "For. Err. (%)",
+    "path_ratio": "Path ratio",
     "alive_pct": "Alive at end (%)",
 }
 

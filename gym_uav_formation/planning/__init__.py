@@ -5,6 +5,8 @@ Shapes are per UAV: ``(N,)``, ``(N, 3)``, ``(N, 9)``; units SI; outputs in the w
 
 from gym_uav_formation.planning.feasibility import (
     REST_ACCEL_PEAK,
+    REST_SPEED_PEAK,
+    TIMINGS,
     check_limits,
     make_feasible_trajectory,
     nominal_duration,
@@ -30,6 +32,8 @@ __all__ = [
     "DynamicLimits",
     "PrimitiveLibrary",
     "REST_ACCEL_PEAK",
+    "REST_SPEED_PEAK",
+    "TIMINGS",
     "QuinticTrajectory",
     "RefinementBounds",
     "TerminalState",

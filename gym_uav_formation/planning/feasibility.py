@@ -15,18 +15,29 @@ Duration rule and time scaling (:func:`make_feasible_trajectory`, all steps vect
    the limits no duration can help, so they are clipped the same way and the reference starts
    from the clipped state (position stays continuous; the tracking controller absorbs the
    velocity/acceleration step).  ``info["initial_clipped"]`` flags these UAVs.
-3. Nominal duration, with ``D = ||pT - p0||``:
-   ``T0 = min(t_max, max(t_min, D / (nominal_speed_frac * v_max), sqrt(REST_ACCEL_PEAK * D / a_max)))``
-   -- the cruise time at the nominal speed (default half the speed limit), but never shorter than a
-   rest-to-rest quintic needs to respect the acceleration limit (its peak acceleration is
-   ``REST_ACCEL_PEAK * D / T^2``, ``REST_ACCEL_PEAK = 10 / sqrt(3)``; its peak speed is
-   ``1.875 D / T``, below ``v_max`` whenever ``nominal_speed_frac <= 0.53``).  So with the default
-   thrust-derived ``a_max`` and no tilt bound a rest-to-rest segment is feasible at ``T0``, and time
-   scaling only acts on non-zero boundary velocities / accelerations.
+3. Nominal duration ``T0`` (the *timing rule*, parameter ``timing``), with ``D = ||pT - p0||``:
+
+   - ``timing="mean-speed"`` (default): the segment's mean speed is the mean of its boundary
+     speeds, ``T0 = 2 D / (||v0|| + ||vT||)``. A segment that starts and ends at 1 m/s takes
+     ``D / (1 m/s)``, so one 0.5 s decision moves a UAV 0.5 m whatever ``D`` is: the terminal
+     velocity chooses the speed, from hover up to the limits. With collinear boundary velocities
+     and zero boundary accelerations the quintic then flies exactly that mean speed (its path
+     length over ``T0`` equals ``(||v0|| + ||vT||) / 2``; a test checks it by quadrature).
+   - ``timing="nominal"`` (the rule before 2026-12): ``T0 = D / (nominal_speed_frac * v_max)``,
+     the cruise time at half the speed limit whatever the boundary speeds. Every decision then
+     flies at about 3 m/s or more, which made every controller circle its slot.
+
+   Both are clipped to ``[T_low, t_max]`` with the closed-form feasibility floor
+   ``T_low = max(t_min, sqrt(REST_ACCEL_PEAK * D / a_max), 1.875 D / v_max)``: a rest-to-rest quintic
+   over ``D`` peaks at ``REST_ACCEL_PEAK * D / T^2`` in acceleration and at ``1.875 D / T`` in
+   speed, so at ``T0`` a rest-to-rest segment is feasible (with the default thrust-derived
+   ``a_max`` and no tilt bound) and time scaling only acts on non-zero boundary velocities and
+   accelerations. ``||v0|| + ||vT|| = 0`` (hover to hover) gives ``t_max``.
    (``v_max`` and ``a_max`` here are the planning limits of step 1.)
-4. Time scaling: ``n_candidates`` durations ``T0 * (t_max / T0)^(k / (K - 1))`` (geometric) are
-   solved at once; speed, acceleration, thrust (and tilt) are sampled at ``n_samples`` points of
-   each, and the **shortest feasible candidate** is kept.  A grid search is used rather than a
+4. Time scaling: ``T0`` itself is checked first (speed, acceleration, thrust and tilt sampled at
+   ``n_samples`` points); most segments pass there, so most UAVs cost one check. The others get
+   ``n_candidates`` longer durations ``T0 * (t_max / T0)^(k / K)``, ``k = 1..K`` (geometric), solved in chunks,
+   and the **shortest feasible candidate** is kept.  A grid search is used rather than a
    closed-form scale factor because with fixed non-zero boundary velocities and accelerations the
    peaks are not monotone in ``T`` (a long segment with ``a0 != 0`` overshoots and speeds up).
 5. Relaxation ladder for UAVs with no feasible candidate: level 1 halves ``v_T`` and ``a_T``,
@@ -48,11 +59,17 @@ from gym_uav_formation.planning.limits import DynamicLimits
 from gym_uav_formation.planning.quintic import QuinticTrajectory, _as_durations, _as_states, quintic_coefficients
 from gym_uav_formation.sim.crazyflie import CrazyflieParams
 
-__all__ = ["REST_ACCEL_PEAK", "check_limits", "make_feasible_trajectory", "nominal_duration", "resolve_limits",
-           "sampled_peaks"]
+__all__ = ["REST_ACCEL_PEAK", "REST_SPEED_PEAK", "TIMINGS", "check_limits", "make_feasible_trajectory",
+           "nominal_duration", "resolve_limits", "sampled_peaks"]
 
 REST_ACCEL_PEAK = 10.0 / np.sqrt(3.0)
 """Peak acceleration of a rest-to-rest quintic over distance D in time T, in units of D / T^2."""
+
+REST_SPEED_PEAK = 1.875
+"""Peak speed of a rest-to-rest quintic over distance D in time T, in units of D / T (15 / 8)."""
+
+TIMINGS = ("mean-speed", "nominal")
+"""The timing rules of :func:`nominal_duration` (module doc, step 3)."""
 
 
 def resolve_limits(params: CrazyflieParams | DynamicLimits | None = None) -> DynamicLimits:
@@ -147,17 +164,43 @@ def nominal_duration(
     displacement: np.ndarray,
     params: CrazyflieParams | DynamicLimits | None = None,
     *,
+    v0: np.ndarray | None = None,
+    vT: np.ndarray | None = None,
+    timing: str = "mean-speed",
     nominal_speed_frac: float = 0.5,
     t_min: float = 0.5,
+    t_max: float = 30.0,
 ) -> np.ndarray:
-    """Nominal segment duration (N,) [s] for displacements (N, 3) [m] (step 3 of the module doc, before ``t_max``)."""
+    """Nominal segment duration ``T0`` (N,) [s] of displacements (N, 3) [m] (step 3 of the module doc).
+
+    Args:
+        displacement: (N, 3) ``pT - p0`` [m].
+        params: limits (or vehicle parameters) of the closed-form feasibility floor.
+        v0, vT: (N, 3) boundary velocities [m/s] (``timing="mean-speed"``; default zero).
+        timing: ``"mean-speed"`` or ``"nominal"`` (:data:`TIMINGS`).
+        nominal_speed_frac: cruise-speed fraction of ``v_max`` of the ``"nominal"`` rule.
+        t_min, t_max: bounds [s].
+    """
+    if timing not in TIMINGS:
+        raise ValueError(f"timing must be one of {TIMINGS}, got {timing!r}")
     limits = resolve_limits(params)
-    dist = np.linalg.norm(np.asarray(displacement, dtype=float), axis=-1)
-    return np.maximum.reduce([
+    dp = np.asarray(displacement, dtype=float)
+    dist = np.linalg.norm(dp, axis=-1)
+    floor = np.maximum.reduce([
         np.full(dist.shape, float(t_min)),
-        dist / (nominal_speed_frac * limits.max_speed),
         np.sqrt(REST_ACCEL_PEAK * dist / limits.max_accel),
+        REST_SPEED_PEAK * dist / limits.max_speed,
     ])
+    if timing == "nominal":
+        rule = dist / (nominal_speed_frac * limits.max_speed)
+    else:
+        speed = np.zeros(dist.shape)
+        for v in (v0, vT):
+            if v is not None:
+                speed = speed + np.linalg.norm(np.asarray(v, dtype=float), axis=-1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rule = np.where(speed > 0, 2.0 * dist / np.where(speed > 0, speed, 1.0), np.inf)
+    return np.minimum(np.maximum(floor, rule), max(float(t_max), float(t_min)))
 
 
 def make_feasible_trajectory(
@@ -170,6 +213,7 @@ def make_feasible_trajectory(
     params: CrazyflieParams | DynamicLimits | None = None,
     *,
     duration: np.ndarray | float | None = None,
+    timing: str = "mean-speed",
     nominal_speed_frac: float = 0.5,
     t_min: float = 0.5,
     t_max: float = 30.0,
@@ -185,10 +229,11 @@ def make_feasible_trajectory(
         pT, vT, aT: (N, 3) requested terminal position, velocity, acceleration, world frame
             (``pT`` is absolute: the UAV position plus the primitive offset).
         params: ``DynamicLimits`` or vehicle parameters (default: packaged Crazyflie, default margins).
-        duration: optional nominal duration ``T0`` [s], scalar or (N,), replacing the distance rule.
-        nominal_speed_frac: cruise-speed fraction of ``v_max`` in the nominal duration (see :func:`nominal_duration`).
+        duration: optional nominal duration ``T0`` [s], scalar or (N,), replacing the timing rule.
+        timing: the timing rule of ``T0`` (module doc, step 3): ``"mean-speed"`` (default) or ``"nominal"``.
+        nominal_speed_frac: cruise-speed fraction of ``v_max`` of the ``"nominal"`` rule.
         t_min, t_max: bounds of the duration [s].
-        n_candidates: durations tried per UAV and relaxation level (geometric from ``T0`` to ``t_max``).
+        n_candidates: durations tried after ``T0`` per UAV and relaxation level (geometric up to ``t_max``).
         n_samples: check points per candidate.
         sample_margin: relative shrink of the limits used while planning.
         return_info: also return a dict of (N,) diagnostics.
@@ -200,6 +245,8 @@ def make_feasible_trajectory(
     """
     n, s = _as_states(None, p0=p0, v0=v0, a0=a0, pT=pT, vT=vT, aT=aT)
     limits = resolve_limits(params)
+    if timing not in TIMINGS:
+        raise ValueError(f"timing must be one of {TIMINGS}, got {timing!r}")
     if not (0.0 < nominal_speed_frac <= 1.0):
         raise ValueError(f"nominal_speed_frac must be in (0, 1], got {nominal_speed_frac!r}")
     if not (0.0 < t_min <= t_max) or not np.isfinite(t_max):
@@ -217,12 +264,14 @@ def make_feasible_trajectory(
     terminal_clipped = np.any(vT_ != s["vT"], axis=1) | np.any(aT_ != s["aT"], axis=1)
 
     if duration is None:
-        T0 = nominal_duration(pT_ - p0_, inner, nominal_speed_frac=nominal_speed_frac, t_min=t_min)
+        T0 = nominal_duration(pT_ - p0_, inner, v0=v0_, vT=vT_, timing=timing,
+                              nominal_speed_frac=nominal_speed_frac, t_min=t_min, t_max=t_max)
     else:
-        T0 = np.maximum(t_min, _as_durations(duration, n))
-    T0 = np.minimum(T0, t_max)
-    frac = np.linspace(0.0, 1.0, n_candidates) if n_candidates > 1 else np.zeros(1)
-    cand = T0[:, None] * (t_max / T0[:, None]) ** frac  # (N, K), increasing
+        T0 = np.minimum(np.maximum(t_min, _as_durations(duration, n)), t_max)
+    frac = np.arange(1, n_candidates + 1) / n_candidates
+    # T0 first on its own (most segments pass there), then the geometric ladder up to t_max
+    cand = np.concatenate([T0[:, None], T0[:, None] * (t_max / T0[:, None]) ** frac], axis=1)  # (N, 1 + K)
+    chunks = [(0, 1)] + [(k, min(k + _CHUNK, n_candidates + 1)) for k in range(1, n_candidates + 1, _CHUNK)]
 
     levels = [(1.0, True), (0.5, True), (0.0, True), (0.0, False)]  # (terminal scale, keep a0)
     chosen_T = T0.copy()
@@ -240,11 +289,11 @@ def make_feasible_trajectory(
         found = np.zeros(todo.size, bool)
         best_T = cand[todo, 0].copy()
         best_v = np.full(todo.size, np.inf)
-        for k0 in range(0, n_candidates, _CHUNK):
+        for k0, k1 in chunks:
             rows = np.flatnonzero(~found)
             if rows.size == 0:
                 break
-            T = cand[todo[rows], k0:k0 + _CHUNK]  # (r, k)
+            T = cand[todo[rows], k0:k1]  # (r, k)
             c = quintic_coefficients(
                 p0_[todo[rows], None], v0_[todo[rows], None], a0_l[rows, None],
                 pT_[todo[rows], None], vT_l[rows, None], aT_l[rows, None], T,

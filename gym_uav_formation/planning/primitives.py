@@ -31,13 +31,19 @@ Refinement (9 numbers)
 A normalized action ``u`` in ``[-1, 1]^9``, laid out as
 ``[dd, dtheta, dphi, vx, vy, vz, ax, ay, az]``, maps to
 
-* distance   ``d' = d + u0 * delta_d``          (``delta_d = 0.5 d``: ``d'`` in [2.5, 7.5] m)
+* distance   ``d' = d + u0 * delta_d``          (``delta_d = 0.9 d``: ``d'`` in [0.5, 9.5] m)
 * elevation  ``theta' = theta_m + u1 * delta_theta`` (default: half the elevation spacing, 10 deg)
 * azimuth    ``phi' = phi_n + u2 * delta_phi``       (default: half the azimuth spacing, 15 deg)
 * terminal velocity ``v_T = v_max_T * u[3:6]``, then norm-clipped to ``||v_T|| <= v_max_T``,
-  ``v_max_T = 0.5 * DynamicLimits.max_speed`` (3.75 m/s for the Crazyflie)
+  ``v_max_T = DynamicLimits.max_speed`` (7.5 m/s for the Crazyflie)
 * terminal acceleration ``a_T = a_max_T * u[6:9]``, norm-clipped to ``||a_T|| <= a_max_T``,
   ``a_max_T = 0.5 * DynamicLimits.max_accel`` (3.92 m/s^2)
+
+Why these ranges: under the mean-speed timing rule of :mod:`gym_uav_formation.planning.feasibility`
+the terminal speed sets the segment's speed (a segment from 1 m/s to 1 m/s flies at 1 m/s), so
+``v_T`` spans hover to the speed limit, and ``d'`` reaches down to 0.5 m so that a UAV can also
+stop on a point close by. (Until 2026-12 the ranges were ``d'`` in [2.5, 7.5] m and
+``||v_T|| <= 0.5 v_max``, under a rule that flew every segment at about half the speed limit.)
 
 With half-spacing angle offsets the refined directions of neighbouring primitives just meet, so
 the library covers azimuth [-75, 75] deg and elevation [-30, 30] deg continuously.  The terminal
@@ -267,9 +273,9 @@ class RefinementBounds:
         library: PrimitiveLibrary | None = None,
         *,
         limits: DynamicLimits | None = None,
-        delta_d_frac: float = 0.5,
+        delta_d_frac: float = 0.9,
         angle_frac: float = 0.5,
-        speed_frac: float = 0.5,
+        speed_frac: float = 1.0,
         accel_frac: float = 0.5,
     ) -> "RefinementBounds":
         """Default bounds, scaled from the library and the vehicle limits.
