@@ -50,7 +50,7 @@ class Config:
     seed: int = 1000  # episode seeds start here (evaluation uses 0-9)
     out: str = "runs/bc"
     torch_threads: int = 2
-    lambda_s: float = 1e-4  # the same reward as examples/train_mappo.py, for the value targets
+    lambda_s: float = 0.1  # the same reward as examples/train_mappo.py (the paper's weight on the scaled snap), for the value targets
     init: str = ""  # start from this checkpoint instead of a fresh policy
     student_shield: bool = False  # fly the student behind its collision shield (as it is deployed)
 

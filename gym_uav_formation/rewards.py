@@ -13,10 +13,19 @@ term     definition (sum over samples ``k``)                 unit        scope
 ``r_f``  ``-sum_k f(P_k) * dt``, ``f = ||L - L_des||_F^2``   s           team (shared)
 ``r_t``  ``-sum_k ||mean_i p_ik - p0_k||^2 * dt``            m^2 s       team (shared)
 ``r_o``  ``-sum_k exp(-d(p_ik) + d0) * dt``                  s           per UAV ``i``
-``r_s``  ``-sum_k ||d^4 p_ik / dt^4||^2 * dt``               m^2 s^-7    per UAV ``i``
+``r_s``  ``-sum_k ||d^4 p_ik / dt^4 / s_ref||^2 * dt``       s           per UAV ``i``
 =======  =================================================  ==========  =================
 
 Choices (the paper leaves them open):
+
+* **Snap scale** ``s_ref = snap_scale`` (default 30 m s^-4, about ``a_max / decision_period^2`` of
+  the Crazyflie, 7.85 / 0.5^2: the snap of swinging the acceleration through its whole range within
+  one decision). The paper's raw ``int ||snap||^2`` (m^2 s^-7) depends on the segment timing by
+  orders of magnitude (a quintic's snap scales as ``D / T^4``), so with the raw term ``lambda_s =
+  0.1`` swamped every other term and training had to use ``lambda_s = 1e-4``. Divided by
+  ``s_ref^2`` the term is in seconds, like ``r_f`` and ``r_o``, and the paper's weights are usable:
+  ``0.1 / 30^2 = 1.1e-4`` is the raw weight training had settled on. ``snap_scale=1`` gives the
+  paper's raw term. Typical sizes per decision, measured for IAPF on paper-medium (README).
 
 * **Per agent vs team.** The paper defines "the total reward for a single agent". ``r_f`` and
   ``r_t`` are properties of the whole swarm (graph-Laplacian error of all positions, distance of
@@ -90,6 +99,8 @@ class RewardConfig:
     ----------
     lambda_f, lambda_t, lambda_o, lambda_s : float
         Weights of eq. 8 (paper: 1.0, 1.5, 2.0, 0.1).
+    snap_scale : float
+        ``s_ref`` (m s^-4, > 0): the snap is measured in units of it (module docstring); 1 = raw.
     dt : float
         Sampling step of the Riemann sums, seconds (> 0). The sampled arrays passed to
         :func:`compute_reward` must be spaced by ``dt``.
@@ -111,6 +122,7 @@ class RewardConfig:
     lambda_t: float = 1.5
     lambda_o: float = 2.0
     lambda_s: float = 0.1
+    snap_scale: float = 30.0
     dt: float = 0.1
     d0: float = 0.5
     sample: str = "planned"
@@ -126,6 +138,8 @@ class RewardConfig:
         for name in ("lambda_f", "lambda_t", "lambda_o", "lambda_s", "d0", "max_exponent"):
             if not np.isfinite(getattr(self, name)):
                 raise ValueError(f"{name} must be finite, got {getattr(self, name)}")
+        if not (np.isfinite(self.snap_scale) and self.snap_scale > 0):
+            raise ValueError(f"snap_scale must be a positive number of m/s^4, got {self.snap_scale}")
 
     @property
     def weights(self) -> Dict[str, float]:
@@ -226,9 +240,12 @@ def obstacle_term(distances: np.ndarray, dt: float, d0: float = 0.5, max_exponen
     return -np.exp(np.minimum(d0 - d, max_exponent)).sum(axis=0) * dt
 
 
-def smoothness_term(snap: np.ndarray, dt: float) -> np.ndarray:
-    """``r_s_i = -sum_k ||snap_ik||^2 dt`` (m^2 s^-7), per UAV ``(N,)``; ``snap`` ``(M, N, 3)`` m s^-4."""
-    s = np.asarray(snap, dtype=np.float64)
+def smoothness_term(snap: np.ndarray, dt: float, scale: float = 1.0) -> np.ndarray:
+    """``r_s_i = -sum_k ||snap_ik / scale||^2 dt`` per UAV ``(N,)``; ``snap`` ``(M, N, 3)`` m s^-4.
+
+    Unit m^2 s^-7 with ``scale = 1`` (the paper's raw term), seconds with ``scale`` in m s^-4.
+    """
+    s = np.asarray(snap, dtype=np.float64) / scale
     return -np.einsum("knd,knd->n", s, s) * dt
 
 
@@ -308,7 +325,7 @@ def compute_reward(
         "r_f": np.full(n, formation_term(f, cfg.dt)),
         "r_t": np.full(n, tracking_term(pos, tgt, cfg.dt)),
         "r_o": obstacle_term(d, cfg.dt, cfg.d0, cfg.max_exponent),
-        "r_s": smoothness_term(s, cfg.dt),
+        "r_s": smoothness_term(s, cfg.dt, cfg.snap_scale),
     }
     out: Dict[str, Union[np.ndarray, float, int, str]] = dict(terms)
     w = cfg.weights

@@ -79,19 +79,20 @@ def test_clip_acceleration_is_feasible_and_maximal(a, tilt):
 
 
 def test_rest_to_rest_is_feasible_at_nominal_duration():
+    """The old "nominal" rule (still a choice): cruise at half the speed limit, floor by the rest-to-rest peaks."""
     rng = np.random.default_rng(5)
     n = 50
     p0 = rng.uniform(-5, 5, (n, 3))
     dp = rng.normal(size=(n, 3)) * rng.uniform(0.01, 12, (n, 1))
     z = np.zeros((n, 3))
-    traj, info = make_feasible_trajectory(p0, z, z, p0 + dp, z, z, PARAMS, return_info=True)
+    traj, info = make_feasible_trajectory(p0, z, z, p0 + dp, z, z, PARAMS, timing="nominal", return_info=True)
     D = np.linalg.norm(dp, axis=1)
     inner = LIM.shrunk(0.99)  # the planner works 1 % inside the limits
     T0 = np.maximum.reduce(
         [np.full(n, 0.5), D / (0.5 * inner.max_speed), np.sqrt(REST_ACCEL_PEAK * D / inner.max_accel)]
     )
     np.testing.assert_allclose(info["duration_nominal"], T0)
-    np.testing.assert_allclose(nominal_duration(dp, inner), T0)
+    np.testing.assert_allclose(nominal_duration(dp, inner, timing="nominal"), T0)
     np.testing.assert_allclose(traj.durations, T0)  # no time scaling needed
     assert np.all(info["level"] == 0) and info["feasible"].all()
     assert not info["initial_clipped"].any() and not info["terminal_clipped"].any()
@@ -101,6 +102,56 @@ def test_rest_to_rest_is_feasible_at_nominal_duration():
     assert np.any(long)
     peaks = check_limits(traj, LIM, n_samples=4001)["max_accel"][long]
     np.testing.assert_allclose(peaks[T0[long] > D[long] / (0.5 * inner.max_speed)], inner.max_accel, rtol=1e-6)
+
+
+def _path_length(traj: QuinticTrajectory, i: int) -> float:
+    from scipy.integrate import quad
+
+    speed = lambda t: float(np.linalg.norm(traj.evaluate(np.array([t]), 1)[0, i]))  # noqa: E731
+    return quad(speed, 0.0, float(traj.durations[i]), limit=200, epsabs=1e-10, epsrel=1e-10)[0]
+
+
+def test_mean_speed_rule_flies_the_mean_of_its_boundary_speeds():
+    """By quadrature, not by the formula: path length / duration = (|v0| + |vT|) / 2 for collinear boundaries."""
+    rng = np.random.default_rng(11)
+    n = 40
+    u = rng.normal(size=(n, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    s0, sT = rng.uniform(0.2, 4.0, n), rng.uniform(0.2, 4.0, n)
+    D = rng.uniform(0.5, 9.5, n)
+    z = np.zeros((n, 3))
+    traj, info = make_feasible_trajectory(z, s0[:, None] * u, z, D[:, None] * u, sT[:, None] * u, z, PARAMS,
+                                          return_info=True)
+    # where neither the feasibility floor nor time scaling changed the rule's duration
+    free = (info["level"] == 0) & np.isclose(traj.durations, 2 * D / (s0 + sT), rtol=1e-12)
+    assert free.sum() >= 25
+    for i in np.flatnonzero(free):
+        assert _path_length(traj, i) / traj.durations[i] == pytest.approx(0.5 * (s0[i] + sT[i]), rel=1e-6)
+    assert_within(traj)
+    # a UAV that keeps pace with a 1 m/s target moves about 0.5 m in one 0.5 s decision, whatever the segment length
+    for length in (0.5, 5.0, 9.5):
+        one = make_feasible_trajectory(z[:1], np.array([[1.0, 0, 0]]), z[:1], np.array([[length, 0, 0]]),
+                                       np.array([[1.0, 0, 0]]), z[:1], PARAMS)
+        assert one.evaluate(0.5)[0, 0] == pytest.approx(0.5, abs=1e-9)
+
+
+def test_mean_speed_rule_floor_and_cap():
+    z = np.zeros((3, 3))
+    dp = np.array([[2.0, 0, 0], [9.0, 0, 0], [0.3, 0, 0]])
+    v = np.array([[0.0, 0, 0], [7.4, 0, 0], [0.0, 0, 0]])
+    assert nominal_duration(dp[1:2] * 0.01, LIM, v0=v[1:2], vT=v[1:2])[0] == 0.5  # t_min
+    inner = LIM.shrunk(0.99)
+    T0 = nominal_duration(dp, inner, v0=v, vT=v)
+    assert T0[0] == 30.0  # hover to hover: no speed asked for, t_max
+    assert T0[1] == pytest.approx(2 * 9.0 / 14.8)  # a straight line at 7.4 m/s: no rest-to-rest floor
+    assert T0[2] == 30.0
+    traj, info = make_feasible_trajectory(z, v, z, dp, v, z, PARAMS, return_info=True)
+    np.testing.assert_allclose(info["duration_nominal"], T0)
+    assert_within(traj)
+    with pytest.raises(ValueError, match="timing"):
+        nominal_duration(dp, inner, timing="fast")
+    with pytest.raises(ValueError, match="timing"):
+        make_feasible_trajectory(z, v, z, dp, v, z, PARAMS, timing="fast")
 
 
 def test_requested_terminal_state_is_kept_when_feasible():
@@ -127,7 +178,7 @@ def test_time_scaling_stretches_aggressive_segments():
     assert traj.durations[0] > 0.6 and info["level"][0] == 0
     assert_within(traj)
     # the shortest feasible candidate is kept: the previous candidate must be infeasible
-    ratio = (30.0 / 0.6) ** (1 / 31)
+    ratio = (30.0 / 0.6) ** (1 / 32)
     shorter = QuinticTrajectory.from_boundary(p0, p0, p0, pT, p0, p0, traj.durations / ratio)
     assert not check_limits(shorter, LIM.shrunk(0.99), n_samples=64)["feasible"][0]
 

@@ -108,10 +108,10 @@ def test_heading_required_and_finite():
 def test_bounds_defaults_follow_params_and_library():
     b = RefinementBounds.from_params(PARAMS, LIB)
     lim = DynamicLimits.from_params(PARAMS)
-    assert b.delta_d == pytest.approx(2.5)
+    assert b.delta_d == pytest.approx(4.5)  # d' in [0.5, 9.5] m: short segments reach a nearby stop
     assert np.rad2deg(b.delta_phi) == pytest.approx(15.0)
     assert np.rad2deg(b.delta_theta) == pytest.approx(10.0)
-    assert b.max_speed == pytest.approx(0.5 * lim.max_speed)
+    assert b.max_speed == pytest.approx(lim.max_speed)  # hover up to the speed limit
     assert b.max_accel == pytest.approx(0.5 * lim.max_accel)
     fast = dataclasses.replace(PARAMS, max_speed=2 * PARAMS.max_speed)
     assert RefinementBounds.from_params(fast, LIB).max_speed == pytest.approx(2 * b.max_speed)
@@ -134,7 +134,7 @@ def test_extreme_refinement_values():
     u[1, :3] = [-1, -1, -1]
     u[:, 3:] = 1.0
     term = refine_primitives([14, 0], u, 0.0)
-    np.testing.assert_allclose(term.distance, [7.5, 2.5])
+    np.testing.assert_allclose(term.distance, [9.5, 0.5])
     np.testing.assert_allclose(np.rad2deg(term.elevation), [30.0, -30.0])
     np.testing.assert_allclose(np.rad2deg(term.azimuth), [75.0, -75.0])
     np.testing.assert_allclose(np.linalg.norm(term.velocity, axis=1), b.max_speed)

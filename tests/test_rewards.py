@@ -88,7 +88,8 @@ def test_weighted_terms_sum_to_total():
 def test_terms_against_independent_loops():
     pos, tgt, snap = _episode(1)
     dt, d0 = 0.1, 0.7
-    cfg = RewardConfig(dt=dt, d0=d0)
+    scale = 3.0
+    cfg = RewardConfig(dt=dt, d0=d0, snap_scale=scale)
     out = compute_reward(pos, tgt, snap, TEMPLATE, FIELD, cfg, formation_error_fn=ref_formation_error)
     m, n, _ = pos.shape
     rf = -sum(ref_formation_error(pos[k], TEMPLATE) for k in range(m)) * dt
@@ -103,7 +104,7 @@ def test_terms_against_independent_loops():
                 assert z < h
                 d = min(d, math.hypot(x - cx, y - cy) - r)
             ro[i] -= math.exp(-d + d0) * dt
-            rs[i] -= sum(snap[k, i, a] ** 2 for a in range(3)) * dt
+            rs[i] -= sum((snap[k, i, a] / scale) ** 2 for a in range(3)) * dt
     np.testing.assert_allclose(out["r_f"], rf, rtol=1e-12)
     np.testing.assert_allclose(out["r_t"], rt, rtol=1e-12)
     np.testing.assert_allclose(out["r_o"], ro, rtol=1e-12)
@@ -201,7 +202,7 @@ def test_snap_riemann_sum_converges_to_closed_form():
         t = sample_times(T, dt)
         assert t[-1] == pytest.approx(T) and len(t) == round(T / dt) + 1
         pos = _poly(c, t, 0)
-        out = compute_reward(pos, pos.mean(1), _poly(c, t, 4), None, None, RewardConfig(dt=dt), formation_errors=np.zeros(len(t)))
+        out = compute_reward(pos, pos.mean(1), _poly(c, t, 4), None, None, RewardConfig(dt=dt, snap_scale=1.0), formation_errors=np.zeros(len(t)))
         errs.append(np.max(np.abs(-out["r_s"] - exact) / exact))
     assert errs[-1] < 5e-3
     assert errs[0] / errs[1] > 5 and errs[1] / errs[2] > 5  # first order in dt
@@ -224,7 +225,7 @@ def test_snap_term_with_quintic_trajectory():
     for dt in (0.01, 0.001):
         t, pos, snap = sample_trajectory(traj, dt)
         assert pos.shape == snap.shape == (len(t), n, 3) and t[-1] == pytest.approx(2.0)
-        out = compute_reward(pos, pos.mean(1), snap, None, None, RewardConfig(dt=dt), formation_errors=np.zeros(len(t)))
+        out = compute_reward(pos, pos.mean(1), snap, None, None, RewardConfig(dt=dt, snap_scale=1.0), formation_errors=np.zeros(len(t)))
         errs.append(np.max(np.abs(-out["r_s"] - exact) / exact))
     assert errs[1] < 5e-3 and errs[0] / errs[1] > 5
 
@@ -237,7 +238,7 @@ def test_finite_difference_snap_for_flown_samples():
     fd = snap_from_positions(pos, dt)
     assert fd.shape == (len(t) - 4, 2, 3)
     np.testing.assert_allclose(fd, _poly(c, t[2:-2], 4), rtol=1e-6, atol=1e-6)  # exact for quintics
-    cfg = RewardConfig(dt=dt, sample="flown")
+    cfg = RewardConfig(dt=dt, sample="flown", snap_scale=1.0)
     out = compute_reward(pos, pos.mean(1), None, None, None, cfg, formation_errors=np.zeros(len(t)))
     np.testing.assert_allclose(out["r_s"], -np.sum(fd**2, axis=(0, 2)) * dt)
     assert out["sample"] == "flown"
@@ -253,6 +254,8 @@ def test_per_step_templates_and_validation():
         RewardConfig(sample="both")
     with pytest.raises(ValueError):
         RewardConfig(dt=0.0)
+    with pytest.raises(ValueError, match="snap_scale"):
+        RewardConfig(snap_scale=0.0)
     with pytest.raises(ValueError):
         compute_reward(pos[0], tgt, snap, TEMPLATE, FIELD, formation_error_fn=FE)
     with pytest.raises(ValueError):

@@ -5,7 +5,6 @@ Shapes are per UAV: ``(N,)``, ``(N, 3)``, ``(N, 9)``; units SI; outputs in the w
 
 from gym_uav_formation.planning.feasibility import (
     REST_ACCEL_PEAK,
-    REST_SPEED_PEAK,
     TIMINGS,
     check_limits,
     make_feasible_trajectory,
@@ -32,7 +31,6 @@ __all__ = [
     "DynamicLimits",
     "PrimitiveLibrary",
     "REST_ACCEL_PEAK",
-    "REST_SPEED_PEAK",
     "TIMINGS",
     "QuinticTrajectory",
     "RefinementBounds",

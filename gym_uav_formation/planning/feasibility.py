@@ -27,13 +27,15 @@ Duration rule and time scaling (:func:`make_feasible_trajectory`, all steps vect
      the cruise time at half the speed limit whatever the boundary speeds. Every decision then
      flies at about 3 m/s or more, which made every controller circle its slot.
 
-   Both are clipped to ``[T_low, t_max]`` with the closed-form feasibility floor
-   ``T_low = max(t_min, sqrt(REST_ACCEL_PEAK * D / a_max), 1.875 D / v_max)``: a rest-to-rest quintic
-   over ``D`` peaks at ``REST_ACCEL_PEAK * D / T^2`` in acceleration and at ``1.875 D / T`` in
-   speed, so at ``T0`` a rest-to-rest segment is feasible (with the default thrust-derived
-   ``a_max`` and no tilt bound) and time scaling only acts on non-zero boundary velocities and
-   accelerations. ``||v0|| + ||vT|| = 0`` (hover to hover) gives ``t_max``.
-   (``v_max`` and ``a_max`` here are the planning limits of step 1.)
+   Both are clipped to ``[t_min, t_max]``; ``||v0|| + ||vT|| = 0`` (hover to hover) gives ``t_max``.
+   The ``"nominal"`` rule is also floored at ``sqrt(REST_ACCEL_PEAK * D / a_max)``: a rest-to-rest
+   quintic over ``D`` peaks at ``REST_ACCEL_PEAK * D / T^2`` in acceleration (and at ``1.875 D / T``
+   in speed, below ``v_max`` whenever ``nominal_speed_frac <= 0.53``), so there a rest-to-rest
+   segment is feasible at ``T0``. The mean-speed rule gets no such floor: it would slow down every
+   short segment that keeps its speed (1 m/s over 0.5 m is a straight line in 0.5 s, while the
+   rest-to-rest floor asks 0.61 s), and a rest-to-rest segment there has ``T0 = t_max`` anyway.
+   Its feasibility is the check of step 4. (``v_max`` and ``a_max`` are the planning limits of step 1.)
+
 4. Time scaling: ``T0`` itself is checked first (speed, acceleration, thrust and tilt sampled at
    ``n_samples`` points); most segments pass there, so most UAVs cost one check. The others get
    ``n_candidates`` longer durations ``T0 * (t_max / T0)^(k / K)``, ``k = 1..K`` (geometric), solved in chunks,
@@ -59,14 +61,12 @@ from gym_uav_formation.planning.limits import DynamicLimits
 from gym_uav_formation.planning.quintic import QuinticTrajectory, _as_durations, _as_states, quintic_coefficients
 from gym_uav_formation.sim.crazyflie import CrazyflieParams
 
-__all__ = ["REST_ACCEL_PEAK", "REST_SPEED_PEAK", "TIMINGS", "check_limits", "make_feasible_trajectory",
+__all__ = ["REST_ACCEL_PEAK", "TIMINGS", "check_limits", "make_feasible_trajectory",
            "nominal_duration", "resolve_limits", "sampled_peaks"]
 
 REST_ACCEL_PEAK = 10.0 / np.sqrt(3.0)
 """Peak acceleration of a rest-to-rest quintic over distance D in time T, in units of D / T^2."""
 
-REST_SPEED_PEAK = 1.875
-"""Peak speed of a rest-to-rest quintic over distance D in time T, in units of D / T (15 / 8)."""
 
 TIMINGS = ("mean-speed", "nominal")
 """The timing rules of :func:`nominal_duration` (module doc, step 3)."""
@@ -175,7 +175,7 @@ def nominal_duration(
 
     Args:
         displacement: (N, 3) ``pT - p0`` [m].
-        params: limits (or vehicle parameters) of the closed-form feasibility floor.
+        params: limits (or vehicle parameters): ``v_max`` of the ``"nominal"`` rule and its ``a_max`` floor.
         v0, vT: (N, 3) boundary velocities [m/s] (``timing="mean-speed"``; default zero).
         timing: ``"mean-speed"`` or ``"nominal"`` (:data:`TIMINGS`).
         nominal_speed_frac: cruise-speed fraction of ``v_max`` of the ``"nominal"`` rule.
@@ -186,21 +186,15 @@ def nominal_duration(
     limits = resolve_limits(params)
     dp = np.asarray(displacement, dtype=float)
     dist = np.linalg.norm(dp, axis=-1)
-    floor = np.maximum.reduce([
-        np.full(dist.shape, float(t_min)),
-        np.sqrt(REST_ACCEL_PEAK * dist / limits.max_accel),
-        REST_SPEED_PEAK * dist / limits.max_speed,
-    ])
     if timing == "nominal":
-        rule = dist / (nominal_speed_frac * limits.max_speed)
+        rule = np.maximum(dist / (nominal_speed_frac * limits.max_speed), np.sqrt(REST_ACCEL_PEAK * dist / limits.max_accel))
     else:
         speed = np.zeros(dist.shape)
         for v in (v0, vT):
             if v is not None:
                 speed = speed + np.linalg.norm(np.asarray(v, dtype=float), axis=-1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            rule = np.where(speed > 0, 2.0 * dist / np.where(speed > 0, speed, 1.0), np.inf)
-    return np.minimum(np.maximum(floor, rule), max(float(t_max), float(t_min)))
+        rule = np.where(speed > 0, 2.0 * dist / np.where(speed > 0, speed, 1.0), np.inf)
+    return np.minimum(np.maximum(float(t_min), rule), max(float(t_max), float(t_min)))
 
 
 def make_feasible_trajectory(
