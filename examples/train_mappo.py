@@ -43,7 +43,7 @@ class Config:
     resume: str = ""
     checkpoint_every: int = 50_000  # agent-steps
     torch_threads: int = 1
-    lambda_s: float = 0.1  # the paper's smoothness weight, on the snap in units of RewardConfig.snap_scale (README)
+    lambda_s: float = 0.1  # the paper's smoothness weight, on the snap in units of RewardConfig.snap_scale (100 m/s^4)
     ent_coef: float = 0.01
     # kinematic bodies pass through cylinders, full physics flips the Crazyflie on any touch: with
     # collision_terminates the kinematic env ends a UAV at its first contact, as pybullet does

@@ -18,15 +18,15 @@ term     definition (sum over samples ``k``)                 unit        scope
 
 Choices (the paper leaves them open):
 
-* **Snap scale** ``s_ref = snap_scale`` (default 30 m s^-4, about ``a_max / decision_period^2`` of
-  the Crazyflie, 7.85 / 0.5^2: the snap of swinging the acceleration through its whole range within
-  one decision). The paper's raw ``int ||snap||^2`` (m^2 s^-7) depends on the segment timing by
-  orders of magnitude (a quintic's snap scales as ``D / T^4``), so with the raw term ``lambda_s =
-  0.1`` swamped every other term and training had to use ``lambda_s = 1e-4``. Divided by
-  ``s_ref^2`` the term is in seconds, like ``r_f`` and ``r_o``, and the paper's weights are usable:
-  ``0.1 / 30^2 = 1.1e-4`` is the raw weight training had settled on. ``snap_scale=1`` gives the
-  paper's raw term. Typical sizes per decision, measured for IAPF on paper-medium (README).
-
+* **Snap scale** ``s_ref = snap_scale`` (default 100 m s^-4, about ``sqrt(12) a_max / tau^2`` for the
+  Crazyflie at the 0.5 s decision period ``tau``: the RMS snap of the smoothest change of the
+  acceleration by ``a_max`` = 7.85 m/s^2 within one decision). The paper's raw ``sum ||snap||^2 dt``
+  (m^2 s^-7) depends on the segment timing by orders of magnitude (a quintic's snap scales as
+  ``D / T^4``): with the raw term ``lambda_s = 0.1`` swamped every other term, and training had to
+  use ``lambda_s = 1e-4``. Divided by ``s_ref^2`` the term is in seconds, like ``r_f`` and ``r_o``,
+  and the paper's weights are usable: for IAPF on paper-medium the weighted terms per decision have
+  medians of about 0.14 (snap), 0.33 (obstacles), 0.02 (tracking) and 0.01 (formation) (README,
+  "Reward scale"). ``snap_scale=1`` gives the paper's raw term.
 * **Per agent vs team.** The paper defines "the total reward for a single agent". ``r_f`` and
   ``r_t`` are properties of the whole swarm (graph-Laplacian error of all positions, distance of
   the centroid), so they are shared by all agents; ``r_o`` and ``r_s`` are evaluated on each
@@ -122,7 +122,7 @@ class RewardConfig:
     lambda_t: float = 1.5
     lambda_o: float = 2.0
     lambda_s: float = 0.1
-    snap_scale: float = 30.0
+    snap_scale: float = 100.0
     dt: float = 0.1
     d0: float = 0.5
     sample: str = "planned"
