@@ -34,7 +34,7 @@ from typing import Any, Optional
 import numpy as np
 
 from gym_uav_formation.planning.planner import plan_primitives
-from gym_uav_formation.planning.primitives import PrimitiveLibrary
+from gym_uav_formation.planning.primitives import PrimitiveLibrary, RefinementBounds
 from gym_uav_formation.sensing.config import SensorConfig
 from gym_uav_formation.sim.crazyflie import CrazyflieParams, load_crazyflie
 
@@ -86,6 +86,8 @@ def primitive_clearance(
     config: SensorConfig = SensorConfig(),
     library: Optional[PrimitiveLibrary] = None,
     params: Optional[CrazyflieParams] = None,
+    bounds: Optional[RefinementBounds] = None,
+    timing: str = "mean-speed",
     neighbours: Optional[np.ndarray] = None,
     neighbour_mask: Optional[np.ndarray] = None,
     neighbour_margin: float = 0.4,
@@ -100,6 +102,7 @@ def primitive_clearance(
         refine: (N, P, 9) refinements in [-1, 1] (one per candidate).
         neighbours: (N, M, >= 6) ``[p_ij, v_j, ...]`` rows in the heading frame (``obs["nodes"][1:]``).
         neighbour_mask: (N, M) 1 for real rows (``obs["mask"][1:]``); default all real.
+        library, bounds, timing: the env's action semantics (``env.planner_kwargs``); default the env's defaults.
     """
     velocity = np.asarray(velocity, dtype=np.float64)
     voxels = np.asarray(voxels)
@@ -117,7 +120,7 @@ def primitive_clearance(
     params = load_crazyflie() if params is None else params
     v0 = np.repeat(velocity, p, axis=0)
     traj = plan_primitives(np.zeros_like(v0), v0, np.zeros_like(v0), prims.reshape(-1), np.clip(refine.reshape(-1, 9), -1, 1),
-                           np.zeros(n * p), params, library=library or PrimitiveLibrary())
+                           np.zeros(n * p), params, library=library or PrimitiveLibrary(), bounds=bounds, timing=timing)
     times = np.linspace(horizon / samples, horizon, samples)
     pts = traj.evaluate(times).reshape(samples, n, p, 3).transpose(1, 2, 0, 3)  # (N, P, S, 3)
     depth = eroded_depth(voxels[:, 0], config, margin)
@@ -186,6 +189,8 @@ class ShieldedController:
         if hasattr(self.inner, "reset"):
             self.inner.reset(env_info)
         self.interventions = 0
+        env = (env_info or {}).get("env")
+        self._plan = {k: v for k, v in getattr(env, "planner_kwargs", {}).items() if k in ("bounds", "timing")}
 
     def act(self, observations: dict) -> dict:
         actions = self.inner.act(observations)
@@ -199,7 +204,7 @@ class ShieldedController:
                                     np.stack([observations[a]["voxels"] for a in agents]),
                                     np.arange(p), np.repeat(u[:, None], p, axis=1),
                                     horizon=self.horizon, margin=self.margin, config=self.config,
-                                    library=self.library, params=self._params,
+                                    library=self.library, params=self._params, **getattr(self, "_plan", {}),
                                     neighbours=np.stack([observations[a]["nodes"][1:] for a in agents]),
                                     neighbour_mask=np.stack([observations[a]["mask"][1:] for a in agents]))
         choice = shield_choice(self._cos[k], clear)

@@ -57,6 +57,8 @@ class PolicyController:
 
     def reset(self, env_info: Optional[dict] = None) -> None:
         self.interventions = 0
+        env = (env_info or {}).get("env")  # the shield plans with the env's action semantics
+        self._plan = {k: v for k, v in getattr(env, "planner_kwargs", {}).items() if k in ("bounds", "timing")}
 
     @torch.no_grad()
     def act(self, observations: dict[str, dict[str, np.ndarray]]) -> ActionDict:
@@ -80,7 +82,7 @@ class PolicyController:
         means = dist.refine_means_all()  # (n, K, 9): the refinement the policy would give each primitive
         clear = primitive_clearance(batch["self"][:, :3].numpy(), batch["voxels"].numpy(), np.arange(dist.n_primitives),
                                     means.clamp(-1, 1).numpy(), horizon=self.shield_horizon, margin=self.shield_margin,
-                                    params=self._shield_params,
+                                    params=self._shield_params, **getattr(self, "_plan", {}),
                                     neighbours=batch["nodes"][:, 1:].numpy() if self.shield_neighbours else None,
                                     neighbour_mask=batch["mask"][:, 1:].numpy())
         logits = dist.distribution.logits

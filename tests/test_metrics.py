@@ -203,3 +203,27 @@ def test_default_formation_module_matches_reference():
     except ImportError:
         pytest.skip("gym_uav_formation.formation does not export formation_error_percent yet")
     assert m["formation_error_pct"] == pytest.approx(compute_metrics(rec, formation_error_percent_fn=ref_percent)["formation_error_pct"])
+
+
+def test_path_ratio_sees_circling_and_skips_crashed_uavs():
+    """Target on a straight line; one UAV keeps pace, one circles its slot, one crashed (alive=False)."""
+    t = np.linspace(0.0, 10.0, 2001)
+    target = np.stack([t, np.zeros_like(t), np.full_like(t, 1.5)], axis=1)  # 1 m/s, 10 m
+    radius, omega = 0.5, 2 * np.pi / 2.0  # one loop of 0.5 m every 2 s on top of the target's motion
+    pace = target + [0.0, 2.0, 0.0]
+    circle = target + np.stack([radius * np.cos(omega * t), -2 + radius * np.sin(omega * t), 0 * t], axis=1)
+    crashed = np.repeat(target[:1] + [0.0, 4.0, 0.0], len(t), axis=0)  # fell at once, never moved
+    pos = np.stack([pace, circle, crashed], axis=1)
+    # circle's exact length: integral of |(1 - r w sin, r w cos)| over 10 s, by a fine independent sum
+    vx, vy = 1 - radius * omega * np.sin(omega * t), radius * omega * np.cos(omega * t)
+    circle_len = np.trapezoid(np.hypot(vx, vy), t)
+    m = compute_metrics(EpisodeRecord(t, pos, target, alive=[True, True, False]))
+    assert m["target_path_length_m"] == pytest.approx(10.0, rel=1e-9)
+    assert m["path_ratio"] == pytest.approx((10.0 + circle_len) / 2 / 10.0, rel=1e-4)
+    assert m["path_ratio"] > 1.3  # circling shows up in the number (the circler alone flies 1.73x)
+    alone = compute_metrics(EpisodeRecord(t, pos[:, :1], target))
+    assert alone["path_ratio"] == pytest.approx(1.0, rel=1e-9)
+    still = compute_metrics(EpisodeRecord(t, pos, target[:1].repeat(len(t), 0), alive=[True, True, False]))
+    assert math.isnan(still["path_ratio"])  # the target did not move
+    with pytest.raises(ValueError, match="alive"):
+        EpisodeRecord(t, pos, target, alive=[True, False])

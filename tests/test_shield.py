@@ -7,7 +7,7 @@ import pytest
 
 from gym_uav_formation.baselines import FlyAtTargetController
 from gym_uav_formation.envs import FormationTrackingEnv
-from gym_uav_formation.planning import plan_primitives
+from gym_uav_formation.planning import RefinementBounds, plan_primitives
 from gym_uav_formation.planning.primitives import PrimitiveLibrary, heading_rotation
 from gym_uav_formation.sensing import SensorConfig, VoxelSensor
 from gym_uav_formation.shield import ShieldedController, eroded_depth, point_clearance, primitive_clearance, shield_choice
@@ -49,8 +49,10 @@ def test_a_cylinder_ahead_blocks_the_straight_primitive_only():
     with World(1, obstacles=[(3.0, 0.0, 0.6, 10.0)]) as w:
         w.reset(positions=np.array([[0.0, 0.0, 1.5]]))
         vox = VoxelSensor(CFG).scan_at(np.array([[0.0, 0.0, 1.5]]), np.zeros(1), field=w.obstacles, client=w.client_id)
-    vel = np.array([[2.0, 0.0, 0.0]])
-    clear = primitive_clearance(vel, vox, np.arange(lib.n_primitives), np.zeros((1, lib.n_primitives, 9)))
+    vel = np.array([[3.0, 0.0, 0.0]])
+    cruise = np.zeros((1, lib.n_primitives, 9))
+    cruise[..., 3] = 3.0 / RefinementBounds.from_params(library=lib).max_speed  # keep 3 m/s (mean-speed timing)
+    clear = primitive_clearance(vel, vox, np.arange(lib.n_primitives), cruise)
     straight = lib.index_of(2, 1)
     assert clear[0, straight] < 0
     assert (clear[0, [lib.index_of(0, 1), lib.index_of(4, 1)]] > 0).all()  # +-60 deg pass beside it
@@ -132,6 +134,8 @@ def test_a_neighbour_on_a_collision_course_blocks_the_primitives_that_meet_it():
     vox = np.ones((1,) + CFG.image_shape, np.float32)  # nothing in view
     vel = np.array([[2.0, 0.0, 0.0]])
     prims, u = np.arange(lib.n_primitives), np.zeros((1, lib.n_primitives, 9))
+    u[..., 3] = 2.0 / RefinementBounds.from_params(library=lib).max_speed  # keep 2 m/s (mean-speed timing)
+    u[0, lib.index_of(4, 1), 0] = -1.0  # the left primitive as a short 0.5 m hop, done within the 0.5 s
     free = primitive_clearance(vel, vox, prims, u)
     assert (free > 0).all()
     # a UAV 2 m ahead flying head-on at 2 m/s: they would meet within 0.5 s going straight
@@ -143,7 +147,7 @@ def test_a_neighbour_on_a_collision_course_blocks_the_primitives_that_meet_it():
     # an independent check of the straight candidate: the closest approach over the first 0.5 s
     t = np.linspace(1.0 / 11, 1.0, 11)
     t = t[t <= 0.5 + 1e-9]
-    traj = plan_primitives(np.zeros((1, 3)), vel, np.zeros((1, 3)), np.array([straight]), np.zeros((1, 9)), np.zeros(1),
+    traj = plan_primitives(np.zeros((1, 3)), vel, np.zeros((1, 3)), np.array([straight]), u[:, straight], np.zeros(1),
                            load_crazyflie(), library=lib)
     own = traj.evaluate(t)[:, 0]
     other = np.array([2.0, 0.0, 0.0]) + np.outer(t, [-2.0, 0.0, 0.0])

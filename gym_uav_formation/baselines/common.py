@@ -66,7 +66,7 @@ class PrimitiveMapper:
         self.env = env
         self.library: PrimitiveLibrary = env.library
         self.limits = resolve_limits(env.world.params)
-        self.bounds = RefinementBounds.from_params(library=self.library, limits=self.limits)
+        self.bounds: RefinementBounds = env.refinement_bounds
         self.goal_distance_ratios = np.asarray(goal_distance_ratios, dtype=float)
         self.distance_levels = np.asarray(distance_levels, dtype=float)
         if self.goal_distance_ratios.size + self.distance_levels.size == 0:
@@ -128,8 +128,7 @@ class PrimitiveMapper:
         c = index.shape[1]
         rep = lambda x: np.repeat(x, c, axis=0)  # noqa: E731
         traj = plan_primitives(rep(s.pos), rep(s.vel), rep(env.last_acceleration), index.reshape(-1),
-                               refine.reshape(-1, 9), rep(heading), self.limits, bounds=self.bounds,
-                               **env.planner_kwargs)
+                               refine.reshape(-1, 9), rep(heading), self.limits, **env.planner_kwargs)
         dt = env.decision_period
         p = traj.evaluate(dt, order=0).reshape(n, c, 3)
         v = traj.evaluate(dt, order=1).reshape(n, c, 3)

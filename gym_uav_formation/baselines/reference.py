@@ -52,18 +52,25 @@ class FlyAtTargetController:
 
     def __init__(self, library: Optional[PrimitiveLibrary] = None, bounds: Optional[RefinementBounds] = None,
                  gain: float = 0.5, max_speed: Optional[float] = None, lead_iterations: int = 3) -> None:
-        self.library = library or PrimitiveLibrary()
+        self.gain, self._max_speed = float(gain), max_speed
+        self.lead_iterations = int(lead_iterations)
+        self._use(library or PrimitiveLibrary(), bounds)
+
+    def _use(self, library: PrimitiveLibrary, bounds: Optional[RefinementBounds]) -> None:
+        self.library = library
         self.bounds = bounds or RefinementBounds.from_params(library=self.library)
         elev, azim = self.library.angles(np.arange(self.library.n_primitives))
         self._elev, self._azim = elev, azim
         ends = self.library.local_endpoints()
         self.directions = ends / np.linalg.norm(ends, axis=1, keepdims=True)
-        self.gain = float(gain)
-        self.max_speed = self.bounds.max_speed if max_speed is None else min(float(max_speed), self.bounds.max_speed)
-        self.lead_iterations = int(lead_iterations)
+        limit = self.bounds.max_speed
+        self.max_speed = limit if self._max_speed is None else min(float(self._max_speed), limit)
 
     def reset(self, env_info: Optional[dict] = None) -> None:
-        pass
+        """Adopts the env's action semantics (library and refinement ranges) when ``env_info`` has the env."""
+        env = (env_info or {}).get("env")
+        if env is not None and hasattr(env, "refinement_bounds"):
+            self._use(env.library, env.refinement_bounds)
 
     def act(self, observations: dict) -> ActionDict:
         out = {}

@@ -15,7 +15,7 @@ from gym_uav_formation.distance import signed_distance
 from gym_uav_formation.estimation import TargetEstimator
 from gym_uav_formation.formation import FormationSchedule, conflict_intensity, formation_error_and_gradient, formation_error_percent
 from gym_uav_formation.metrics import EpisodeRecord, compute_metrics
-from gym_uav_formation.planning import TIMINGS, PrimitiveLibrary, plan_primitives
+from gym_uav_formation.planning import TIMINGS, PrimitiveLibrary, RefinementBounds, plan_primitives, resolve_limits
 from gym_uav_formation.rewards import RewardConfig, compute_reward, sample_times
 from gym_uav_formation.sensing import SensorConfig, VoxelSensor, sensor_heading
 from gym_uav_formation.envs.scenarios import scenario_kwargs
@@ -130,6 +130,7 @@ class FormationTrackingEnv(ParallelEnv):
         max_cycles: Optional[int] = None,
         decision_period: float = 0.5,
         segment_timing: str = "mean-speed",
+        refinement_bounds: Optional[RefinementBounds] = None,
         dynamics: str = "pybullet",
         sensing: Optional[str] = "analytic",
         sensor: Optional[SensorConfig] = None,
@@ -171,6 +172,10 @@ class FormationTrackingEnv(ParallelEnv):
                 mean speed is the mean of its boundary speeds, so the refined terminal velocity sets
                 the speed) or ``"nominal"`` (the rule before 2026-12: every segment at about half
                 the speed limit).
+            refinement_bounds: physical ranges of the 9 refinement numbers
+                (:class:`~gym_uav_formation.planning.RefinementBounds`); default
+                ``RefinementBounds.from_params`` of the vehicle: ``d'`` in [0.5, 9.5] m, ``|v_T|`` up to
+                the speed limit, angles half a grid cell, ``|a_T|`` up to half the acceleration limit.
             dynamics: ``"pybullet"`` (rotor physics) or ``"kinematic"`` (exact reference following).
             sensing: ``"analytic"``, ``"pybullet"`` or ``None`` (voxels are zeros).
             sensor: full sensor configuration (its ``backend`` is replaced by ``sensing``).
@@ -247,6 +252,8 @@ class FormationTrackingEnv(ParallelEnv):
         self.min_altitude, self.max_altitude, self.bounds_margin = float(min_altitude), float(max_altitude), float(bounds_margin)
         self.library = PrimitiveLibrary()
         self.segment_timing = segment_timing
+        if refinement_bounds is not None and not isinstance(refinement_bounds, RefinementBounds):
+            raise TypeError(f"refinement_bounds must be a RefinementBounds, got {type(refinement_bounds).__name__}")
         self.render_mode, self.render_size, self.camera = render_mode, tuple(render_size), camera
         self.sensor = None
         sensor_cfg = sensor or SensorConfig()
@@ -260,6 +267,8 @@ class FormationTrackingEnv(ParallelEnv):
                                            keepout_radius=max(field_config.keepout_radius, extent + start_jitter + 1.5))
         self.world = World(self.num_uavs, obstacles=obstacles, field_config=field_config, physics_hz=physics_hz,
                            ctrl_hz=ctrl_hz, dynamics=dynamics, gui=(render_mode == "human"))
+        self.refinement_bounds = refinement_bounds or RefinementBounds.from_params(
+            library=self.library, limits=resolve_limits(self.world.params))
         self.possible_agents = [f"uav_{i}" for i in range(self.num_uavs)]
         self.agent_index = {a: i for i, a in enumerate(self.possible_agents)}
         self.agents: list[str] = []
@@ -455,7 +464,7 @@ class FormationTrackingEnv(ParallelEnv):
     @property
     def planner_kwargs(self) -> dict:
         """Keywords of :func:`~gym_uav_formation.planning.plan_primitives` that reproduce this env's planning."""
-        return {"library": self.library, "timing": self.segment_timing}
+        return {"library": self.library, "bounds": self.refinement_bounds, "timing": self.segment_timing}
 
     def headings(self) -> np.ndarray:
         """(N,) heading-frame yaw of every UAV [rad]: the frame of its observation and action."""
