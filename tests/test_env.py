@@ -17,9 +17,13 @@ from gym_uav_formation.sim import CylinderField
 FAST = dict(dynamics="kinematic", max_steps=12)
 
 
+CRUISE = np.zeros(9, np.float32)
+CRUISE[3] = 0.4  # terminal velocity 3 m/s straight ahead: under the mean-speed timing the segment flies about that
+
+
 def straight(env, refine=None):
-    """Every live agent flies primitive 7 (straight ahead, level)."""
-    r = np.zeros(9, np.float32) if refine is None else refine
+    """Every live agent flies primitive 7 (straight ahead, level) at cruise speed."""
+    r = CRUISE if refine is None else refine
     return {a: {"primitive": 7, "refine": r} for a in env.agents}
 
 
@@ -369,7 +373,7 @@ def test_uav_that_cannot_fly_is_terminated(cause):
     primitive = 6 if cause == "ground" else 7  # 6: straight ahead, 20 deg down; 7: straight ahead, level
     for _ in range(30):
         live = list(env.agents)
-        _, _, terms, _, infos = env.step({a: {"primitive": primitive, "refine": np.zeros(9, np.float32)} for a in live})
+        _, _, terms, _, infos = env.step({a: {"primitive": primitive, "refine": CRUISE} for a in live})
         if any(terms.values()):
             break
     dead = [env.agent_index[a] for a in live if terms[a]]

@@ -76,7 +76,7 @@ def test_short_training_improves_the_return():
     before = episode_return(PolicyController(untrained_model.policy))
     venv = make_formation_vec_env(1, seed=0, **EASY)
     model = MAPPO(venv, seed=0, **SMALL)
-    model.learn(6000)
+    model.learn(12000)
     after = episode_return(PolicyController(model.policy))
     venv.close()
     # the untrained policy pays mostly the snap of random-ish refinements; 30% better is far beyond noise

@@ -86,7 +86,9 @@ def test_slots_and_spaces():
         assert len(venv.reset_infos) == 6 and "step_metrics" in venv.reset_infos[0]
         rng = np.random.default_rng(0)
         for _ in range(4):
-            obs, rew, done, infos = venv.step(rng.uniform(-3, 17, (6, 10)).astype(np.float32))
+            act = rng.uniform(-3, 17, (6, 10))  # out-of-range indices and refinements are clipped ...
+            act[:, 4:] = rng.uniform(-0.3, 0.3, (6, 6))  # ... at speeds (<= 3.9 m/s) that do not crash in 2 s
+            obs, rew, done, infos = venv.step(act.astype(np.float32))
             assert_in_space(venv, obs)
             assert rew.shape == (6,) and rew.dtype == np.float32
             assert done.shape == (6,) and done.dtype == bool and not done.any()
@@ -206,7 +208,8 @@ def test_midepisode_termination_makes_an_absorbing_slot():
         venv.seed(seed)
         venv.reset()
         assert len(venv.get_attr("world")[0].obstacles) == 1
-        actions = flat(3, prim=7.0)  # straight ahead, zero refinement: uav_0 flies into the cylinder
+        actions = flat(3, prim=7.0)
+        actions[:, 4] = 0.8  # straight ahead, speeding up to 6 m/s (terminal velocity): uav_0 flies into the cylinder
         dead_at, ret0 = None, 0.0
         for t in range(1, 7):
             obs, rew, done, infos = venv.step(actions)
