@@ -17,21 +17,22 @@ Duration rule and time scaling (:func:`make_feasible_trajectory`, all steps vect
    velocity/acceleration step).  ``info["initial_clipped"]`` flags these UAVs.
 3. Nominal duration ``T0`` (the *timing rule*, parameter ``timing``), with ``D = ||pT - p0||``:
 
-   - ``timing="mean-speed"`` (default): the segment's mean speed along its chord is the mean of its
-     boundary speeds along the chord, ``T0 = 2 D / (s0 + sT)`` with ``s = max(v . u, 0)`` and
-     ``u = (pT - p0) / D``. A segment that starts and ends at 1 m/s takes ``D / (1 m/s)``, so one
-     0.5 s decision moves a UAV 0.5 m whatever ``D`` is: the terminal velocity chooses the speed,
-     from hover up to the limits. With collinear boundary velocities and zero boundary
-     accelerations the quintic then flies exactly that mean speed (its path length over ``T0``
-     equals ``(||v0|| + ||vT||) / 2``; a test checks it by quadrature). Only the components along
-     the chord count: with plain norms a terminal velocity against the displacement made the
-     segment short *and* forced a loop (a 3 m/s climb demanded at a point 1 m below sent a UAV
-     through the ground within one decision); projected, such a segment gets long and gentle.
+   - ``timing="mean-speed"`` (default): the segment's mean speed is the mean of its boundary
+     speeds, ``T0 = 2 D / (||v0|| + ||vT||)``. A segment that starts and ends at 1 m/s takes
+     ``D / (1 m/s)``, so one 0.5 s decision moves a UAV 0.5 m whatever ``D`` is: the terminal
+     velocity chooses the speed, from hover up to the limits. With collinear boundary velocities
+     and zero boundary accelerations the quintic then flies exactly that mean speed (its path
+     length over ``T0`` equals ``(||v0|| + ||vT||) / 2``; a test checks it by quadrature).
+     Plain norms, on purpose: counting only the speeds along the chord made a turning UAV (its
+     velocity across the new chord) sluggish, and IAPF then tracked at 1.8-3.0 m instead of 0.27 m
+     on some validation seeds. The price: a terminal velocity *against* the displacement gives a
+     short segment that must loop (the feasibility check bounds speed and thrust, not the path);
+     the learned policy has to learn not to ask for that, and the shield checks the path.
    - ``timing="nominal"`` (the rule before 2026-12): ``T0 = D / (nominal_speed_frac * v_max)``,
      the cruise time at half the speed limit whatever the boundary speeds. Every decision then
      flies at about 3 m/s or more, which made every controller circle its slot.
 
-   Both are clipped to ``[t_min, t_max]``; ``s0 + sT = 0`` (hover to hover) gives ``t_max``.
+   Both are clipped to ``[t_min, t_max]``; ``||v0|| + ||vT|| = 0`` (hover to hover) gives ``t_max``.
    The ``"nominal"`` rule is also floored at ``sqrt(REST_ACCEL_PEAK * D / a_max)``: a rest-to-rest
    quintic over ``D`` peaks at ``REST_ACCEL_PEAK * D / T^2`` in acceleration (and at ``1.875 D / T``
    in speed, below ``v_max`` whenever ``nominal_speed_frac <= 0.53``), so there a rest-to-rest
@@ -193,12 +194,10 @@ def nominal_duration(
     if timing == "nominal":
         rule = np.maximum(dist / (nominal_speed_frac * limits.max_speed), np.sqrt(REST_ACCEL_PEAK * dist / limits.max_accel))
     else:
-        # boundary speeds along the chord: a velocity across or against it must not shorten the segment
-        unit = dp / np.maximum(dist, 1e-12)[..., None]
         speed = np.zeros(dist.shape)
         for v in (v0, vT):
             if v is not None:
-                speed = speed + np.maximum(np.einsum("...k,...k->...", np.asarray(v, dtype=float), unit), 0.0)
+                speed = speed + np.linalg.norm(np.asarray(v, dtype=float), axis=-1)
         rule = np.where(speed > 0, 2.0 * dist / np.where(speed > 0, speed, 1.0), np.inf)
     return np.minimum(np.maximum(float(t_min), rule), max(float(t_max), float(t_min)))
 
