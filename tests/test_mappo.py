@@ -72,15 +72,20 @@ def test_save_load_predict_and_variable_n(tmp_path):
 
 
 def test_short_training_improves_the_return():
-    untrained_model = MAPPO(make_formation_vec_env(1, seed=0, **EASY), seed=0, **SMALL)
-    before = episode_return(PolicyController(untrained_model.policy))
-    venv = make_formation_vec_env(1, seed=0, **EASY)
+    # Untrained, the policy's mean refinement asks for no terminal speed: under the mean-speed timing
+    # it hovers and loses the 1 m/s target (about -356, nearly all tracking cost). 6000 steps learn to
+    # follow it. With the default crash_penalty (50 per decision left) these few steps first learn
+    # speed, then crash (looping terminal velocities) before they learn caution, so this test of the
+    # learning machinery runs with a crash cost of 5 per decision left.
+    learn = dict(EASY, crash_penalty=5.0)
+    untrained_model = MAPPO(make_formation_vec_env(1, seed=0, **learn), seed=0, **SMALL)
+    before = episode_return(PolicyController(untrained_model.policy), crash_penalty=5.0)
+    venv = make_formation_vec_env(1, seed=0, **learn)
     model = MAPPO(venv, seed=0, **SMALL)
-    model.learn(12000)
-    after = episode_return(PolicyController(model.policy))
+    model.learn(6000)
+    after = episode_return(PolicyController(model.policy), crash_penalty=5.0)
     venv.close()
-    # the untrained policy pays mostly the snap of random-ish refinements; 30% better is far beyond noise
-    assert after > before + 0.3 * abs(before), (before, after)
+    assert after > before + 0.5 * abs(before), (before, after)  # measured: -356 -> -72
 
 
 def test_reference_controllers_follow_the_protocol():
