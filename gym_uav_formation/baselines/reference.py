@@ -73,28 +73,28 @@ class FlyAtTargetController:
             self._use(env.library, env.refinement_bounds)
 
     def act(self, observations: dict) -> ActionDict:
-        out = {}
+        agents = list(observations)
+        if not agents:
+            return {}
         b, radius = self.bounds, self.library.radius
         d_lo, d_hi = radius - b.delta_d, radius + b.delta_d
-        for a, o in observations.items():
-            s = o["self"]
-            v, p_to_target, v_rel = s[0:3].astype(float), s[3:6].astype(float), s[6:9].astype(float)
-            v_target = v - v_rel
-            v_end = v_target + self.gain * p_to_target
-            v_end *= min(1.0, self.max_speed / max(np.linalg.norm(v_end), 1e-9))
-            speed = np.linalg.norm(v) + np.linalg.norm(v_end)
-            aim = p_to_target
-            for _ in range(self.lead_iterations):  # where the target is when the segment ends
-                dist = float(np.clip(np.linalg.norm(aim), d_lo, d_hi))
-                aim = p_to_target + v_target * (2.0 * dist / max(speed, 1e-9))
-            dist = float(np.clip(np.linalg.norm(aim), d_lo, d_hi))
-            unit = aim / max(np.linalg.norm(aim), 1e-9)
-            k = int(np.argmax(self.directions @ unit))
-            az, el = np.arctan2(unit[1], unit[0]), np.arctan2(unit[2], np.linalg.norm(unit[:2]))
-            refine = np.zeros(9, np.float32)
-            refine[0] = np.clip((dist - radius) / max(b.delta_d, 1e-9), -1, 1)
-            refine[1] = np.clip((el - self._elev[k]) / max(b.delta_theta, 1e-9), -1, 1)
-            refine[2] = np.clip((az - self._azim[k]) / max(b.delta_phi, 1e-9), -1, 1)
-            refine[3:6] = v_end / max(b.max_speed, 1e-9)
-            out[a] = {"primitive": k, "refine": refine}
-        return out
+        s = np.stack([observations[a]["self"][:9] for a in agents]).astype(float)  # (N, 9), all UAVs at once
+        v, p_to_target, v_rel = s[:, 0:3], s[:, 3:6], s[:, 6:9]
+        v_target = v - v_rel
+        v_end = v_target + self.gain * p_to_target
+        v_end *= np.minimum(1.0, self.max_speed / np.maximum(np.linalg.norm(v_end, axis=1), 1e-9))[:, None]
+        speed = np.maximum(np.linalg.norm(v, axis=1) + np.linalg.norm(v_end, axis=1), 1e-9)
+        aim = p_to_target
+        for _ in range(self.lead_iterations):  # where the target is when the segment ends
+            dist = np.clip(np.linalg.norm(aim, axis=1), d_lo, d_hi)
+            aim = p_to_target + v_target * (2.0 * dist / speed)[:, None]
+        dist = np.clip(np.linalg.norm(aim, axis=1), d_lo, d_hi)
+        unit = aim / np.maximum(np.linalg.norm(aim, axis=1), 1e-9)[:, None]
+        k = np.argmax(unit @ self.directions.T, axis=1)
+        az, el = np.arctan2(unit[:, 1], unit[:, 0]), np.arctan2(unit[:, 2], np.linalg.norm(unit[:, :2], axis=1))
+        refine = np.zeros((len(agents), 9), np.float32)
+        refine[:, 0] = np.clip((dist - radius) / max(b.delta_d, 1e-9), -1, 1)
+        refine[:, 1] = np.clip((el - self._elev[k]) / max(b.delta_theta, 1e-9), -1, 1)
+        refine[:, 2] = np.clip((az - self._azim[k]) / max(b.delta_phi, 1e-9), -1, 1)
+        refine[:, 3:6] = v_end / max(b.max_speed, 1e-9)
+        return {a: {"primitive": int(k[i]), "refine": refine[i]} for i, a in enumerate(agents)}
