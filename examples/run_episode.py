@@ -32,8 +32,8 @@ def parse() -> argparse.Namespace:
 
 
 def slot_pursuit(env: FormationTrackingEnv, obs: dict) -> dict:
-    """Nearest primitive towards each UAV's slot around the estimated target."""
-    lib = env.library
+    """Nearest primitive towards each UAV's slot around the estimated target, at the target's speed."""
+    lib, bounds = env.library, env.refinement_bounds
     local = lib.local_endpoints()  # (15, 3) endpoints in the heading frame
     local = local / np.linalg.norm(local, axis=1, keepdims=True)
     s = env.world.state
@@ -44,11 +44,14 @@ def slot_pursuit(env: FormationTrackingEnv, obs: dict) -> dict:
         i = env.agent_index[agent]
         c, sn = np.cos(heading[i]), np.sin(heading[i])
         to_heading = np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]])
-        d = to_heading @ (slots[i] - s.pos[i] + 2.0 * env.estimator.velocity)  # aim a little ahead
+        offset = slots[i] - s.pos[i]
+        d = to_heading @ (offset + 1.0 * env.estimator.velocity)  # aim where the slot is in 1 s
         k = int(np.argmax(local @ (d / max(np.linalg.norm(d), 1e-9))))
         refine = np.zeros(9, np.float32)
-        refine[0] = np.clip((np.linalg.norm(d) - lib.radius) / (0.5 * lib.radius), -1, 1)
-        refine[3:6] = np.clip(to_heading @ env.estimator.velocity / 3.75, -1, 1)
+        refine[0] = np.clip((np.linalg.norm(d) - lib.radius) / bounds.delta_d, -1, 1)
+        # the mean-speed timing: arriving at the target's velocity flies about the target's speed
+        # plus a pull towards the slot
+        refine[3:6] = np.clip(to_heading @ (env.estimator.velocity + 0.5 * offset) / bounds.max_speed, -1, 1)
         actions[agent] = {"primitive": k, "refine": refine}
     return actions
 
