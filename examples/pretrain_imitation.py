@@ -8,7 +8,8 @@ the current student (the expert acts with probability ``beta``, halved every rou
 every visited state with the expert's action.
 After each round the policy is re-fitted on everything collected so far. The expert reads the
 obstacle map; the student only gets its own observation (voxels, graph, self state).
-Writes <out>/final.zip (a MAPPO checkpoint), <out>/bc_log.json and <out>/config.json.
+Writes <out>/final.zip (a MAPPO checkpoint), <out>/bc_log.json, <out>/config.json and the curve of the
+behaviour-cloning fits: <out>/bc_progress.csv (one row per epoch) and <out>/training_curve.png.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from _config import config_parser
+from _curves import line_plot
 
 from gym_uav_formation.baselines import IAPFController, VRBController
 from gym_uav_formation.rewards import RewardConfig
@@ -99,8 +101,24 @@ def main(cfg: Config) -> Path:
         (out / "bc_log.json").write_text(json.dumps(log, indent=1))
     model.save(out / "final.zip")
     venv.close()
+    write_curve(log, out)
     print(f"wrote {out}/final.zip after {time.time() - t0:.0f} s")
     return out / "final.zip"
+
+
+def write_curve(log: list[dict], out: Path) -> None:
+    """bc_progress.csv (round, epoch, samples and the fit's losses per epoch) and its primitive-accuracy curve."""
+    rows = [{"round": r["round"], "epoch": e, "samples": r["samples"], **row}
+            for r in log for e, row in enumerate(r["epochs"])]
+    if not rows:
+        return
+    keys = list(rows[0])
+    with (out / "bc_progress.csv").open("w") as f:
+        f.write(",".join(keys) + "\n" + "".join(",".join(str(row[k]) for k in keys) + "\n" for row in rows))
+    acc = [row.get("primitive_accuracy", float("nan")) for row in rows]
+    starts = [i for i, row in enumerate(rows) if row["epoch"] == 0][1:]
+    line_plot(range(len(rows)), acc, "behaviour cloning: primitive accuracy per epoch (lines: DAgger rounds)",
+              out / "training_curve.png", marks=starts)
 
 
 if __name__ == "__main__":

@@ -15,10 +15,9 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import cv2
-import numpy as np
 import torch
 from _config import config_parser
+from _curves import line_plot
 from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.logger import configure
 
@@ -69,20 +68,8 @@ def plot_curve(progress_csv: Path, out_png: Path) -> None:
     rows = list(csv.DictReader(progress_csv.open()))
     pts = [(float(r["time/total_timesteps"]), float(r["rollout/ep_rew_mean"])) for r in rows
            if r.get("rollout/ep_rew_mean") not in (None, "")]
-    W, H, m = 720, 420, 50
-    img = np.full((H, W, 3), 255, np.uint8)
-    cv2.putText(img, "mean episode return per agent vs agent-steps", (m, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
-    if len(pts) >= 2:
-        x, y = np.array(pts).T
-        lo, hi = y.min(), y.max() if y.max() > y.min() else y.min() + 1
-        px = (m + (x - x.min()) / max(x.max() - x.min(), 1) * (W - 2 * m)).astype(int)
-        py = (H - m - (y - lo) / (hi - lo) * (H - 2 * m)).astype(int)
-        cv2.polylines(img, [np.stack([px, py], 1)], False, (200, 90, 30), 2, cv2.LINE_AA)
-        for val, yy in ((hi, m), (lo, H - m)):
-            cv2.putText(img, f"{val:.0f}", (5, yy + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-        cv2.putText(img, f"{x.max():.0f}", (W - m - 40, H - m + 20), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.rectangle(img, (m, m), (W - m, H - m), (180, 180, 180), 1)
-    cv2.imwrite(str(out_png), img)
+    x, y = (list(v) for v in zip(*pts)) if pts else ([], [])
+    line_plot(x, y, "mean episode return per agent vs agent-steps", out_png)
 
 
 def main(cfg: Config) -> Path:

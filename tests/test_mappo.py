@@ -173,3 +173,26 @@ def test_shielded_policy_picks_its_most_likely_safe_primitive():
         obs = {a: obs[a] for a in env.agents}
     env.close()
     assert checked >= 12
+
+
+def test_shipped_policy_beats_fly_at_target_on_collisions_and_keeps_the_target():
+    """The shipped checkpoint (with its shield, as the `mappo` controller deploys it), validation seed,
+    kinematic paper-medium: it touches far less than fly-at-target, whose UAVs all pile onto the target,
+    and it tracks the target."""
+    from gym_uav_formation.controllers import make_controller
+
+    def run(spec):
+        env = FormationTrackingEnv("paper-medium", dynamics="kinematic", max_steps=40)
+        obs, _ = env.reset(seed=105)
+        ctrl = make_controller(spec)
+        ctrl.reset({"env": env, "num_uavs": env.num_uavs, "agents": list(env.agents), "seed": 105})
+        while env.agents:
+            obs, *_ = env.step(ctrl.act({a: obs[a] for a in env.agents}))
+        m = env.episode_metrics()
+        env.close()
+        return m
+
+    ours, naive = run("mappo"), run("fly-at-target")
+    assert naive["collision_rate_pct"] > 10.0  # the reference does collide here
+    assert ours["collision_rate_pct"] < 0.1 * naive["collision_rate_pct"], (ours, naive)
+    assert ours["tracking_error_m"] < 1.0 and ours["path_ratio"] < 1.4 and ours["alive_pct"] == 100.0, ours
