@@ -355,6 +355,7 @@ BENCHES: dict[str, tuple[str, list[str], list[str]]] = {
     "sensing": ("bench_sensing.py", ["--repeats", "2", "--pybullet-repeats", "1"], []),
     "env": ("bench_env.py", ["--repeats", "1", "--steps", "5", "--sizes", "6"], []),
     "policy": ("bench_policy.py", ["--repeats", "5", "--train-steps", "1536"], []),
+    "planning": ("bench_planning.py", ["--decisions", "10", "--repeats", "2"], []),
     "baselines": ("bench_baselines.py", ["--decisions", "3"], []),
     "shield": ("bench_shield.py", ["--repeats", "3"], []),
 }

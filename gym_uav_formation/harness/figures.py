@@ -48,10 +48,12 @@ def tile(images: Sequence[np.ndarray], cols: Optional[int] = None, pad: int = 10
 
 
 def trajectory_figure(path: str | Path, panels: Sequence[tuple[str, Mapping]], cols: Optional[int] = None,
-                      px_per_m: float = 6.0) -> Path:
+                      px_per_m: float = 6.0, max_outside: float = 5.0) -> Path:
     """One top-down panel per ``(title, trajectory)`` (harness ``result["trajectory"]``), tiled into a PNG.
 
     Panels share the drawn area (the union of their field areas and paths), so they compare directly.
+    Paths widen it by at most ``max_outside`` metres beyond the field: one UAV that flew off would
+    otherwise shrink every panel (the rest of its path is cut at the frame).
     """
     if not panels:
         raise ValueError("no trajectories to draw")
@@ -62,7 +64,9 @@ def trajectory_figure(path: str | Path, panels: Sequence[tuple[str, Mapping]], c
         boxes.append([min(x0, pos[:, 0].min() - 1), min(y0, pos[:, 1].min() - 1),
                       max(x1, pos[:, 0].max() + 1), max(y1, pos[:, 1].max() + 1)])
     b = np.asarray(boxes)
-    area = (b[:, 0].min(), b[:, 1].min(), b[:, 2].max(), b[:, 3].max())
+    field = np.asarray([tr["area"] for _, tr in panels], dtype=float)
+    lo, hi = field[:, :2].min(axis=0) - max_outside, field[:, 2:].max(axis=0) + max_outside
+    area = (max(b[:, 0].min(), lo[0]), max(b[:, 1].min(), lo[1]), min(b[:, 2].max(), hi[0]), min(b[:, 3].max(), hi[1]))
     images = [draw_topdown(CylinderField(np.asarray(tr["obstacles"])), np.asarray(tr["times"]), np.asarray(tr["positions"]),
                            np.asarray(tr["targets"]), area=area, px_per_m=px_per_m, title=title) for title, tr in panels]
     return _write(path, tile(images, cols or (1 if area[2] - area[0] > 2.0 * (area[3] - area[1]) else None)))
