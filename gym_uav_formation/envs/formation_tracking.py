@@ -59,7 +59,9 @@ class FormationTrackingEnv(ParallelEnv):
     index (5 azimuths x 3 elevations, heading frame, index = m_phi * 3 + m_theta, 7 = straight
     ahead) and the refinement ``[dd, dtheta, dphi, v_T (3), a_T (3)]`` of
     :mod:`gym_uav_formation.planning`. Refinements outside [-1, 1] are **rejected** with a
-    ``ValueError`` (the flat wrapper for stable-baselines3 clips them instead).
+    ``ValueError`` (the flat wrapper for stable-baselines3 clips them instead). The quintic of each
+    decision lasts ``2 D / (|v0| + |v_T|)`` (``segment_timing="mean-speed"``), so the refined
+    terminal velocity sets the speed: arriving at 1 m/s from 1 m/s flies 0.5 m per decision.
 
     ## Observation Space
     Per agent a ``Dict``; vectors are in the agent's *heading frame* (x along the sensing heading,
