@@ -358,6 +358,7 @@ BENCHES: dict[str, tuple[str, list[str], list[str]]] = {
     "planning": ("bench_planning.py", ["--decisions", "10", "--repeats", "2"], []),
     "baselines": ("bench_baselines.py", ["--decisions", "3"], []),
     "shield": ("bench_shield.py", ["--repeats", "3"], []),
+    "train": ("bench_train.py", ["--steps", "1536", "--dynamics", "kinematic", "--configs", "default"], []),
 }
 
 
@@ -378,7 +379,7 @@ def _cmd_bench(args, parser) -> int:
     report: dict[str, Any] = {"quick": bool(args.quick), "date": time.strftime("%Y-%m-%d"), "results": {}}
     for name in names:
         script, quick, full = BENCHES[name]
-        if name == "policy" and importlib.util.find_spec("torch") is None:
+        if name in ("policy", "train") and importlib.util.find_spec("torch") is None:
             report["results"][name] = {"skipped": "needs torch (the train extra)"}
             continue
         cmd = [sys.executable, str(folder / script), *(quick if args.quick else full)]
