@@ -25,7 +25,7 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/bench_sim.py
 
-# the README's Table I (about 35 min on 2 cores): every method, three densities, seeds 0-4, full physics
+# the README's Table I (about 6 min on 2 cores): every method, three densities, seeds 0-4, full physics
 table1: $(STAMP)
 	$(VENV)/bin/uav-formation compare --scenarios paper-low,paper-medium,paper-high \
 		--controllers mappo,mappo-unshielded,fly-at-target+shield,iapf,vrb,leader,fly-at-target,random --seeds 0-4 --out outputs/table1
