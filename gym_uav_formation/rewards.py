@@ -24,9 +24,10 @@ Choices (the paper leaves them open):
   (m^2 s^-7) depends on the segment timing by orders of magnitude (a quintic's snap scales as
   ``D / T^4``): with the raw term ``lambda_s = 0.1`` swamped every other term, and training had to
   use ``lambda_s = 1e-4``. Divided by ``s_ref^2`` the term is in seconds, like ``r_f`` and ``r_o``,
-  and the paper's weights are usable: for IAPF on paper-medium the weighted terms per decision have
-  medians of about 0.14 (snap), 0.33 (obstacles), 0.02 (tracking) and 0.01 (formation) (README,
-  "Reward scale"). ``snap_scale=1`` gives the paper's raw term.
+  and the paper's weights are usable: for IAPF on paper-medium (kinematic, seeds 100-102) the
+  weighted terms per decision have medians of about 0.11 (snap), 0.29 (obstacles), 0.013 (tracking)
+  and 0.006 (formation) (``examples/reward_terms.py``; docs/segment_timing.md, "Reward scale").
+  ``snap_scale=1`` gives the paper's raw term.
 * **Per agent vs team.** The paper defines "the total reward for a single agent". ``r_f`` and
   ``r_t`` are properties of the whole swarm (graph-Laplacian error of all positions, distance of
   the centroid), so they are shared by all agents; ``r_o`` and ``r_s`` are evaluated on each

@@ -148,6 +148,13 @@ def _neighbour_clearance(pts: np.ndarray, times: np.ndarray, neighbours: np.ndar
     return gap.min(axis=(2, 3)) - margin
 
 
+def env_planning(env_info: Optional[dict]) -> dict:
+    """The ``bounds`` and ``timing`` keywords of :func:`primitive_clearance` that match the env in
+    ``env_info`` (a controller's ``reset`` argument); empty, so the defaults, without one."""
+    env = (env_info or {}).get("env")
+    return {k: v for k, v in getattr(env, "planner_kwargs", {}).items() if k in ("bounds", "timing")}
+
+
 def _check_settings(horizon: float, margin: float) -> None:
     if not (np.isfinite(horizon) and horizon > 0) or not (np.isfinite(margin) and margin >= 0):
         raise ValueError(f"shield horizon must be > 0 s and margin >= 0 m, got horizon={horizon!r}, margin={margin!r}")
@@ -184,13 +191,13 @@ class ShieldedController:
         self._cos = dirs @ dirs.T  # (P, P) cosine between primitive directions
         self._params = load_crazyflie()
         self.interventions = 0
+        self._plan: dict = {}  # the env's planning keywords, set by reset
 
     def reset(self, env_info: Optional[dict] = None) -> None:
         if hasattr(self.inner, "reset"):
             self.inner.reset(env_info)
         self.interventions = 0
-        env = (env_info or {}).get("env")
-        self._plan = {k: v for k, v in getattr(env, "planner_kwargs", {}).items() if k in ("bounds", "timing")}
+        self._plan = env_planning(env_info)
 
     def act(self, observations: dict) -> dict:
         actions = self.inner.act(observations)
@@ -204,7 +211,7 @@ class ShieldedController:
                                     np.stack([observations[a]["voxels"] for a in agents]),
                                     np.arange(p), np.repeat(u[:, None], p, axis=1),
                                     horizon=self.horizon, margin=self.margin, config=self.config,
-                                    library=self.library, params=self._params, **getattr(self, "_plan", {}),
+                                    library=self.library, params=self._params, **self._plan,
                                     neighbours=np.stack([observations[a]["nodes"][1:] for a in agents]),
                                     neighbour_mask=np.stack([observations[a]["mask"][1:] for a in agents]))
         choice = shield_choice(self._cos[k], clear)

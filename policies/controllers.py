@@ -54,11 +54,14 @@ class PolicyController:
         self.shield_neighbours = bool(shield_neighbours)
         self.keys = [k for k in ("self", "voxels", "nodes", "edges", "mask")]
         self.interventions = 0
+        self._plan: dict = {}  # the env's planning keywords for the shield, set by reset
 
     def reset(self, env_info: Optional[dict] = None) -> None:
         self.interventions = 0
-        env = (env_info or {}).get("env")  # the shield plans with the env's action semantics
-        self._plan = {k: v for k, v in getattr(env, "planner_kwargs", {}).items() if k in ("bounds", "timing")}
+        if self.shield:  # the shield plans with the env's action semantics
+            from gym_uav_formation.shield import env_planning
+
+            self._plan = env_planning(env_info)
 
     @torch.no_grad()
     def act(self, observations: dict[str, dict[str, np.ndarray]]) -> ActionDict:
@@ -82,7 +85,7 @@ class PolicyController:
         means = dist.refine_means_all()  # (n, K, 9): the refinement the policy would give each primitive
         clear = primitive_clearance(batch["self"][:, :3].numpy(), batch["voxels"].numpy(), np.arange(dist.n_primitives),
                                     means.clamp(-1, 1).numpy(), horizon=self.shield_horizon, margin=self.shield_margin,
-                                    params=self._shield_params, **getattr(self, "_plan", {}),
+                                    params=self._shield_params, **self._plan,
                                     neighbours=batch["nodes"][:, 1:].numpy() if self.shield_neighbours else None,
                                     neighbour_mask=batch["mask"][:, 1:].numpy())
         logits = dist.distribution.logits

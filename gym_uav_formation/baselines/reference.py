@@ -88,8 +88,9 @@ class FlyAtTargetController:
         for _ in range(self.lead_iterations):  # where the target is when the segment ends
             dist = np.clip(np.linalg.norm(aim, axis=1), d_lo, d_hi)
             aim = p_to_target + v_target * (2.0 * dist / speed)[:, None]
-        dist = np.clip(np.linalg.norm(aim, axis=1), d_lo, d_hi)
-        unit = aim / np.maximum(np.linalg.norm(aim, axis=1), 1e-9)[:, None]
+        reach = np.linalg.norm(aim, axis=1)
+        dist = np.clip(reach, d_lo, d_hi)
+        unit = aim / np.maximum(reach, 1e-9)[:, None]
         k = np.argmax(unit @ self.directions.T, axis=1)
         az, el = np.arctan2(unit[:, 1], unit[:, 0]), np.arctan2(unit[:, 2], np.linalg.norm(unit[:, :2], axis=1))
         refine = np.zeros((len(agents), 9), np.float32)
