@@ -1,11 +1,12 @@
 """End-to-end MAPPO training throughput: live agent-steps/s, with the rollout / update split.
 
 The workload is ``examples/train_mappo.py``'s default scenario (paper-medium, N = 6, 2 env
-subprocesses), started from the shipped checkpoint so that its UAVs stay alive. Absorbing slots
+subprocesses), started from a checkpoint of the configuration's voxel front end that keeps its UAVs
+alive (``START``). Absorbing slots
 of crashed UAVs cost no physics, so only live slots count, and their share is printed beside the
 rate. Each configuration in ``CONFIGS`` runs in the same process, one after the other.
 
-Usage: python benchmarks/bench_train.py [--dynamics kinematic,pybullet] [--steps 6144] [--configs default]
+Usage: python benchmarks/bench_train.py [--dynamics kinematic,pybullet] [--steps 6144] [--configs default,new]
                                         [--json out.json]
 """
 
@@ -21,19 +22,27 @@ try:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
+    from policies.features import VOXEL_PRESETS
     from policies.mappo import MAPPO
     from policies.vec_env import make_formation_vec_env
 except ImportError:  # the train extra is not installed
     torch = None
 
-SHIPPED = Path(__file__).resolve().parents[1] / "policies" / "pretrained" / "mappo_paper_medium_n6.zip"
+PRETRAINED = Path(__file__).resolve().parents[1] / "policies" / "pretrained"
+#: live starting points, one per voxel front end: the shipped checkpoint ("paper" encoder) and the
+#: light-encoder behaviour clone of IAPF (see policies/pretrained/README.md)
+START = {"paper": PRETRAINED / "mappo_paper_medium_n6.zip", "light": PRETRAINED / "mappo_light_bc_n6.zip"}
 
-#: name -> (n_envs, MAPPO keywords, torch threads); "default" is train_mappo.py's default configuration.
+PAPER = dict(policy_kwargs=dict(features_extractor_kwargs=dict(voxel_preset="paper")))
+LIGHT = dict(policy_kwargs=dict(features_extractor_kwargs=dict(voxel_preset="light")))
+#: name -> (n_envs, MAPPO keywords, torch threads of the process). "default" is train_mappo.py's
+#: configuration before the throughput work, "new" its default now; the rows between take one
+#: lever at a time.
 CONFIGS: dict[str, tuple[int, dict, int]] = {
-    "default": (2, dict(n_steps=128, batch_size=256, n_epochs=10, learning_rate=3e-4, ent_coef=0.01), 1),
-    # levers of the throughput issue, measured here first: both cores in the learner, a smaller update budget
-    "threads2": (2, dict(n_steps=128, batch_size=256, n_epochs=10, learning_rate=3e-4, ent_coef=0.01), 2),
-    "epochs4-b512": (2, dict(n_steps=128, batch_size=512, n_epochs=4, learning_rate=3e-4, ent_coef=0.01), 1),
+    "default": (2, dict(n_steps=128, batch_size=256, n_epochs=10, **PAPER), 1),
+    "threads2": (2, dict(n_steps=128, batch_size=256, n_epochs=10, learner_threads=2, **PAPER), 1),
+    "light": (2, dict(n_steps=128, batch_size=256, n_epochs=10, learner_threads=2, **LIGHT), 1),
+    "new": (2, dict(n_steps=128, batch_size=768, n_epochs=5, learner_threads=2, **LIGHT), 1),
 }
 
 
@@ -64,7 +73,12 @@ def measure(name: str, dynamics: str, steps: int) -> dict:
     torch.set_num_threads(threads)
     venv = make_formation_vec_env(n_envs, subprocess=n_envs > 1, seed=0, scenario="paper-medium", num_uavs=6,
                                   dynamics=dynamics)
-    model = MAPPO.load(str(SHIPPED), env=venv, device="cpu", seed=0, **hyper)
+    hyper = {"learning_rate": 3e-4, "ent_coef": 0.01, **hyper}
+    preset = hyper.pop("policy_kwargs")["features_extractor_kwargs"]["voxel_preset"]
+    model = MAPPO.load(str(START[preset]), env=venv, device="cpu", seed=0, **hyper)
+    fe = model.policy.features_extractor
+    if fe.voxel_pool != VOXEL_PRESETS[preset]["pool"]:
+        raise RuntimeError(f"{START[preset].name} does not hold the {preset!r} voxel front end")
     clock = PhaseClock()
     t0 = time.perf_counter()
     model.learn(steps, callback=clock, reset_num_timesteps=True)

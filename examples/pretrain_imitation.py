@@ -54,6 +54,7 @@ class Config:
     torch_threads: int = 2
     lambda_s: float = 0.1  # the same reward as examples/train_mappo.py (the paper's weight on the scaled snap), for the value targets
     init: str = ""  # start from this checkpoint instead of a fresh policy
+    voxel_preset: str = "light"  # voxel front end of a fresh policy (policies.features.VOXEL_PRESETS), as train_mappo.py
     student_shield: bool = False  # fly the student behind its collision shield (as it is deployed)
 
 
@@ -75,7 +76,9 @@ def main(cfg: Config) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
     venv = make_formation_vec_env(1, seed=cfg.seed, **env_kwargs(cfg))  # gives the model its spaces
-    model = MAPPO.load(cfg.init, env=venv, device="cpu") if cfg.init else MAPPO(venv, seed=cfg.seed, device="cpu")
+    policy_kwargs = dict(features_extractor_kwargs=dict(voxel_preset=cfg.voxel_preset))
+    model = (MAPPO.load(cfg.init, env=venv, device="cpu") if cfg.init
+             else MAPPO(venv, seed=cfg.seed, device="cpu", policy_kwargs=policy_kwargs))
     data, log = Dataset(), []
     t0 = time.time()
     first_student_round = 0 if cfg.init else 1

@@ -34,8 +34,12 @@ class Config:
     timesteps: int = 500_000  # agent-steps
     n_envs: int = 2  # environment copies, each in its own subprocess when > 1
     n_steps: int = 128  # rollout length per slot
-    batch_size: int = 256
-    n_epochs: int = 10
+    # the update budget and the voxel front end come from the throughput work (BENCHMARKS.md,
+    # "Training throughput"); the earlier defaults were batch 256, 10 epochs, the "paper" voxels, 1 thread
+    batch_size: int = 768
+    n_epochs: int = 5
+    voxel_preset: str = "light"  # policies.features.VOXEL_PRESETS: "light" or "paper"
+    learner_threads: int = 2  # torch threads for PPO updates (the env subprocesses idle meanwhile); 0 = torch_threads
     learning_rate: float = 3e-4
     seed: int = 0
     out: str = "runs/mappo"
@@ -79,11 +83,13 @@ def main(cfg: Config) -> Path:
     (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
     env = make_env(cfg)
     hyper = dict(n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs, learning_rate=cfg.learning_rate,
-                 ent_coef=cfg.ent_coef, seed=cfg.seed)
-    if cfg.resume:  # the command line, not the checkpoint, sets the hyperparameters of the continued run
+                 ent_coef=cfg.ent_coef, seed=cfg.seed, learner_threads=cfg.learner_threads or None)
+    if cfg.resume:  # the command line, not the checkpoint, sets the hyperparameters of the continued run;
+        # the architecture (voxel preset included) is the checkpoint's
         model = MAPPO.load(cfg.resume, env=env, device="cpu", **hyper)
     else:
-        model = MAPPO(env, device="cpu", verbose=1, **hyper)
+        policy_kwargs = dict(features_extractor_kwargs=dict(voxel_preset=cfg.voxel_preset))
+        model = MAPPO(env, device="cpu", verbose=1, policy_kwargs=policy_kwargs, **hyper)
     model.set_logger(configure(str(out), ["stdout", "csv"]))
     every = max(1, cfg.checkpoint_every // env.num_envs)
     t0 = time.time()

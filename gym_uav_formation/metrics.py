@@ -185,7 +185,7 @@ def _default_percent() -> PercentFn:
 def compute_metrics(record: EpisodeRecord, *, formation_error_percent_fn: Optional[PercentFn] = None) -> Dict[str, object]:
     """All evaluation metrics of one episode; keys, units and definitions in the module table.
 
-    ``formation_error_percent_fn(positions (..., N, 3), desired (N, 3)) -> (...)`` defaults to
+    ``formation_error_percent_fn(positions (T, N, 3), desired (N, 3) or (T, N, 3)) -> (T,)`` defaults to
     :func:`gym_uav_formation.formation.formation_error_percent`. Scalars are Python floats /
     ints; ``path_length_per_uav_m`` is an ``(N,)`` array.
     """
@@ -216,10 +216,8 @@ def compute_metrics(record: EpisodeRecord, *, formation_error_percent_fn: Option
         out["formation_error_pct"] = float("nan")
     else:
         fn = formation_error_percent_fn or _default_percent()
-        if record.template.ndim == 2:
-            pct = np.asarray(fn(pos, record.template), dtype=np.float64).reshape(t_steps)
-        else:
-            pct = np.array([float(fn(pos[k], record.template[k])) for k in range(t_steps)])
+        # a (T, N, 3) template (one per frame) broadcasts like the (N, 3) one: one vectorized call
+        pct = np.asarray(fn(pos, record.template), dtype=np.float64).reshape(t_steps)
         out["formation_error_pct"] = float(pct.mean())
 
     per_uav = np.linalg.norm(np.diff(pos, axis=0), axis=2).sum(axis=0) if t_steps > 1 else np.zeros(n)

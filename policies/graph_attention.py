@@ -36,9 +36,19 @@ from typing import Union
 import torch
 from torch import nn
 
-__all__ = ["ConflictAwareAttentionLayer", "ConflictAwareGAT", "pairwise_edges"]
+__all__ = ["ConflictAwareAttentionLayer", "ConflictAwareGAT", "pairwise_edges", "real_rows"]
 
 KAPPA_INDEX = 9  # column of kappa_j in the env's node features [p_ij (3), v_j (3), grad f_j (3), kappa_j]
+
+
+def real_rows(mask: torch.Tensor) -> int:
+    """Rows up to the last real one in any batch entry (at least 1).
+
+    Padded rows never act as keys or values and their outputs are zeroed, so dropping the all-padding
+    tail gives the same self embedding exactly; at N = 6 it shrinks the 16-row graph to 6 rows.
+    """
+    real = (mask > 0).any(dim=0).nonzero()
+    return max(1, int(real[-1]) + 1) if real.numel() else 1
 
 
 def pairwise_edges(nodes: torch.Tensor, edges: torch.Tensor) -> torch.Tensor:
@@ -197,8 +207,8 @@ class ConflictAwareGAT(nn.Module):
     ) -> Union[torch.Tensor, tuple[torch.Tensor, list[torch.Tensor]]]:
         """Self-node embedding ``n_i = h[:, 0]``: ``(B, hidden_dim)`` (plus attention, see
         :meth:`node_embeddings`)."""
-        out = self.node_embeddings(nodes, edges, mask, return_attention=return_attention)
         if return_attention:
-            x, att = out  # type: ignore[misc]
+            x, att = self.node_embeddings(nodes, edges, mask, return_attention=True)  # type: ignore[misc]
             return x[:, 0], att
-        return out[:, 0]  # type: ignore[index]
+        m = real_rows(mask)
+        return self.node_embeddings(nodes[:, :m], edges[:, :m], mask[:, :m])[:, 0]  # type: ignore[index]

@@ -358,7 +358,7 @@ BENCHES: dict[str, tuple[str, list[str], list[str]]] = {
     "planning": ("bench_planning.py", ["--decisions", "10", "--repeats", "2"], []),
     "baselines": ("bench_baselines.py", ["--decisions", "3"], []),
     "shield": ("bench_shield.py", ["--repeats", "3"], []),
-    "train": ("bench_train.py", ["--steps", "1536", "--dynamics", "kinematic", "--configs", "default"], []),
+    "train": ("bench_train.py", ["--steps", "1536", "--dynamics", "kinematic", "--configs", "default,new"], []),
 }
 
 
