@@ -210,5 +210,6 @@ class ConflictAwareGAT(nn.Module):
         if return_attention:
             x, att = self.node_embeddings(nodes, edges, mask, return_attention=True)  # type: ignore[misc]
             return x[:, 0], att
-        m = real_rows(mask)
+        # a traced graph would bake the trimmed size in as a constant: keep every row when tracing
+        m = nodes.shape[1] if torch.jit.is_tracing() else real_rows(mask)
         return self.node_embeddings(nodes[:, :m], edges[:, :m], mask[:, :m])[:, 0]  # type: ignore[index]

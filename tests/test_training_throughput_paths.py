@@ -137,3 +137,25 @@ def test_pooling_matches_a_block_loop_and_keeps_the_edge_rows():
             np.testing.assert_allclose(got[:, 0, i, j], block[:, 0].min(axis=(1, 2)), rtol=1e-6)
             np.testing.assert_allclose(got[:, 1, i, j], block[:, 1].max(axis=(1, 2)), rtol=1e-6)
             np.testing.assert_allclose(got[:, 2, i, j], block[:, 2].mean(axis=(1, 2)), rtol=1e-5)
+
+
+def test_a_trace_made_on_few_real_rows_serves_more_rows():
+    """Tracing bakes shapes in: the trimmed graph must not freeze the example's row count."""
+    from policies.export import DeterministicActor, example_inputs
+
+    venv = make_formation_vec_env(1, seed=0, **VOXEL_ENV)
+    model = MAPPO(venv, n_steps=8, batch_size=24, seed=0, policy_kwargs=LIGHT)
+    venv.close()
+    actor = DeterministicActor(model.policy).eval()
+    example = list(example_inputs(model.policy, batch=3))
+    example[4] = torch.zeros_like(example[4])
+    example[4][:, :2] = 1  # two real rows in the example
+    inputs = list(example_inputs(model.policy, batch=3))
+    inputs[4] = torch.zeros_like(inputs[4])
+    inputs[4][:, :7] = 1
+    with torch.no_grad():
+        traced = torch.jit.trace(actor, tuple(example))
+        k_e, r_e = actor(*inputs)
+        k_t, r_t = traced(*inputs)
+    torch.testing.assert_close(k_t, k_e)
+    torch.testing.assert_close(r_t, r_e, rtol=1e-5, atol=1e-6)
