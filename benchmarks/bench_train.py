@@ -42,7 +42,8 @@ CONFIGS: dict[str, tuple[int, dict, int]] = {
     "default": (2, dict(n_steps=128, batch_size=256, n_epochs=10, **PAPER), 1),
     "threads2": (2, dict(n_steps=128, batch_size=256, n_epochs=10, learner_threads=2, **PAPER), 1),
     "light": (2, dict(n_steps=128, batch_size=256, n_epochs=10, learner_threads=2, **LIGHT), 1),
-    "new": (2, dict(n_steps=128, batch_size=768, n_epochs=5, learner_threads=2, **LIGHT), 1),
+    "new": (2, dict(n_steps=128, batch_size=256, n_epochs=5, learner_threads=2, **LIGHT), 1),
+    "new-b768": (2, dict(n_steps=128, batch_size=768, n_epochs=5, learner_threads=2, **LIGHT), 1),
 }
 
 

@@ -38,6 +38,9 @@ import train_mappo  # noqa: E402  (the script's Config, env factory and loop, as
 CONFIGS = {
     "old": dict(batch_size=256, n_epochs=10, voxel_preset="paper", learner_threads=2),
     "new": dict(),
+    # a first candidate, dropped: 3x larger minibatches give 6x fewer gradient steps than "old",
+    # and it learned about 40k agent-steps later (seed 0)
+    "new768": dict(batch_size=768),
 }
 VALIDATION_SEEDS = (100, 101, 102, 103, 104)
 

@@ -34,9 +34,9 @@ class Config:
     timesteps: int = 500_000  # agent-steps
     n_envs: int = 2  # environment copies, each in its own subprocess when > 1
     n_steps: int = 128  # rollout length per slot
-    # the update budget and the voxel front end come from the throughput work (BENCHMARKS.md,
-    # "Training throughput"); the earlier defaults were batch 256, 10 epochs, the "paper" voxels, 1 thread
-    batch_size: int = 768
+    # the epochs, the voxel front end and the learner threads come from the throughput work
+    # (BENCHMARKS.md, "Training throughput"); before: 10 epochs, the "paper" voxels, 1 thread
+    batch_size: int = 256
     n_epochs: int = 5
     voxel_preset: str = "light"  # policies.features.VOXEL_PRESETS: "light" or "paper"
     learner_threads: int = 2  # torch threads for PPO updates (the env subprocesses idle meanwhile); 0 = torch_threads
