@@ -36,8 +36,9 @@ START = {"paper": PRETRAINED / "mappo_paper_medium_n6.zip", "light": PRETRAINED 
 PAPER = dict(policy_kwargs=dict(features_extractor_kwargs=dict(voxel_preset="paper")))
 LIGHT = dict(policy_kwargs=dict(features_extractor_kwargs=dict(voxel_preset="light")))
 #: name -> (n_envs, MAPPO keywords, torch threads of the process). "default" is train_mappo.py's
-#: configuration before the throughput work, "new" its default now; the rows between take one
-#: lever at a time.
+#: configuration before the throughput work, "threads2" its default now (the same learning, 2
+#: learner threads), "new" the faster candidate without shown learning parity; "light" and
+#: "new-b768" take one lever at a time.
 CONFIGS: dict[str, tuple[int, dict, int]] = {
     "default": (2, dict(n_steps=128, batch_size=256, n_epochs=10, **PAPER), 1),
     "threads2": (2, dict(n_steps=128, batch_size=256, n_epochs=10, learner_threads=2, **PAPER), 1),

@@ -32,12 +32,12 @@ sys.path.insert(0, str(ROOT / "examples"))
 import train_mappo  # noqa: E402  (the script's Config, env factory and loop, as users run them)
 
 #: the configurations compared: "old" is train_mappo.py's default before the throughput work
-#: (batch 256, 10 epochs, the paper voxel front end), "new" is its default now. The old runs use 2
+#: (batch 256, 10 epochs, the paper voxel front end), "new" the faster candidate. The old runs use 2
 #: learner threads and the exact speed-ups (trimmed graph padding, channels-last convolutions, pooled
 #: voxels in the rollout buffer) only to fit the session: none of them changes what is computed.
 CONFIGS = {
     "old": dict(batch_size=256, n_epochs=10, voxel_preset="paper", learner_threads=2),
-    "new": dict(),
+    "new": dict(batch_size=256, n_epochs=5, voxel_preset="light", learner_threads=2),
     # a first candidate, dropped: 3x larger minibatches give 6x fewer gradient steps than "old",
     # and it learned about 40k agent-steps later (seed 0)
     "new768": dict(batch_size=768),

@@ -34,11 +34,11 @@ class Config:
     timesteps: int = 500_000  # agent-steps
     n_envs: int = 2  # environment copies, each in its own subprocess when > 1
     n_steps: int = 128  # rollout length per slot
-    # the epochs, the voxel front end and the learner threads come from the throughput work
-    # (BENCHMARKS.md, "Training throughput"); before: 10 epochs, the "paper" voxels, 1 thread
     batch_size: int = 256
-    n_epochs: int = 5
-    voxel_preset: str = "light"  # policies.features.VOXEL_PRESETS: "light" or "paper"
+    # "--n-epochs 5 --voxel-preset light" is 2x faster but did not show learning parity on 2 seeds
+    # (BENCHMARKS.md, "Training throughput"), so the defaults keep the paper encoder and 10 epochs
+    n_epochs: int = 10
+    voxel_preset: str = "paper"  # policies.features.VOXEL_PRESETS: "paper" or "light"
     learner_threads: int = 2  # torch threads for PPO updates (the env subprocesses idle meanwhile); 0 = torch_threads
     learning_rate: float = 3e-4
     seed: int = 0
