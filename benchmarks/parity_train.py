@@ -8,7 +8,11 @@ agent and the tracking error. It writes ``<out>/parity.csv`` and the figure ``do
 the new mean is at least the old mean minus one old standard deviation.
 
 Resumable at the level of a run: a run whose ``final.zip`` exists is not trained again, so the script
-can be restarted in a later session and picks up where it stopped.
+can be restarted in a later session and picks up where it stopped. Runs whose folder is gone (a new
+machine) keep the evaluations recorded in ``--previous`` (``docs/parity_train.csv``), so a later
+session can add seed 2 without training seeds 0 and 1 again:
+``python benchmarks/parity_train.py --seeds 2 --train-only`` then ``--seeds 0,1,2 --eval-only``, and
+copy ``<out>/parity.csv`` over ``docs/parity_train.csv``.
 
 Usage: python benchmarks/parity_train.py [--timesteps 200000] [--seeds 0,1,2] [--out runs/parity]
                                          [--configs old,new] [--eval-only | --train-only]
@@ -126,6 +130,8 @@ def main() -> None:
     ap.add_argument("--configs", default="old,new")
     ap.add_argument("--out", default="runs/parity")
     ap.add_argument("--png", default=str(ROOT / "docs" / "parity_train.png"))
+    ap.add_argument("--previous", default=str(ROOT / "docs" / "parity_train.csv"),
+                    help="earlier results, reused for runs whose folder is gone ('' to ignore)")
     ap.add_argument("--eval-only", action="store_true")
     ap.add_argument("--train-only", action="store_true")
     args = ap.parse_args()
@@ -139,10 +145,16 @@ def main() -> None:
     if args.train_only:
         return
     rows = []
+    # runs no longer on disk (runs/ is not committed) keep the evaluations recorded in the CSV
+    previous = list(csv.DictReader(open(args.previous))) if args.previous and Path(args.previous).exists() else []
     for name in names:
         for seed in seeds:
             run = out / f"{name}-s{seed}"
             if not (run / "final.zip").exists():
+                for r in previous:
+                    if r["config"] == name and int(r["seed"]) == seed:
+                        rows.append(dict(config=name, seed=seed, steps=int(r["steps"]), return_=float(r["return"]),
+                                         tracking_m=float(r["tracking_m"])))
                 continue
             cfg = replace(train_mappo.Config(), **CONFIGS[name], seed=seed)
             for steps, z in marks(run):
@@ -151,6 +163,7 @@ def main() -> None:
                 print(f"{name} seed {seed} {steps:>7d}: return {ret:8.2f}, tracking {trk:.3f} m", flush=True)
     for r in rows:
         r["return"] = r.pop("return_")
+    out.mkdir(parents=True, exist_ok=True)
     with (out / "parity.csv").open("w", newline="") as fh:
         w = csv.DictWriter(fh, ["config", "seed", "steps", "return", "tracking_m"])
         w.writeheader()
