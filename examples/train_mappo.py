@@ -35,7 +35,7 @@ class Config:
     n_envs: int = 2  # environment copies, each in its own subprocess when > 1
     n_steps: int = 128  # rollout length per slot
     batch_size: int = 256
-    # "--n-epochs 5 --voxel-preset light" is 2x faster but did not show learning parity on 2 seeds
+    # "--n-epochs 5 --voxel-preset light" is 2x faster but did not show learning parity (3 old seeds, 2 new)
     # (BENCHMARKS.md, "Training throughput"), so the defaults keep the paper encoder and 10 epochs
     n_epochs: int = 10
     voxel_preset: str = "paper"  # policies.features.VOXEL_PRESETS: "paper" or "light"
