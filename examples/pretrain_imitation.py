@@ -54,7 +54,7 @@ class Config:
     torch_threads: int = 2
     lambda_s: float = 0.1  # the same reward as examples/train_mappo.py (the paper's weight on the scaled snap), for the value targets
     init: str = ""  # start from this checkpoint instead of a fresh policy
-    voxel_preset: str = "light"  # voxel front end of a fresh policy (policies.features.VOXEL_PRESETS), as train_mappo.py
+    voxel_preset: str = "paper"  # voxel front end of a fresh policy (policies.features.VOXEL_PRESETS), as train_mappo.py
     student_shield: bool = False  # fly the student behind its collision shield (as it is deployed)
 
 

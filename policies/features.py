@@ -32,10 +32,10 @@ STATE_TAIL = 4
 
 #: Voxel front ends by name: the map's pooling factor (per axis, before the CNN) and the
 #: :class:`VoxelEncoder` keywords. "paper" is the original encoder (the default, so checkpoints
-#: saved without a preset load as they were); "light" is train_mappo.py's default since the
-#: throughput work (see README, "Architecture"): a 4x-pooled 13 x 25 map and a narrower CNN, about
-#: 6x cheaper to train per sample, with the same block structure (multi-dilation stem, depthwise-
-#: separable residual stages, squeeze-excitation).
+#: saved without a preset load as they were); "light" is the throughput work's option
+#: (``train_mappo.py --voxel-preset light``; README, "Policies and MAPPO"): a 4x-pooled 13 x 25 map
+#: and a narrower CNN, about 3x cheaper to train per sample, with the same block structure
+#: (multi-dilation stem, depthwise-separable residual stages, squeeze-excitation).
 VOXEL_PRESETS: dict[str, dict] = {
     "paper": dict(pool=2, encoder={}),
     "light": dict(pool=4, encoder=dict(stem_branch_channels=4, stem_channels=8, stage_channels=(16, 32, 64))),
