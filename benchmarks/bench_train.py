@@ -77,7 +77,8 @@ def measure(name: str, dynamics: str, steps: int) -> dict:
                                   dynamics=dynamics)
     hyper = {"learning_rate": 3e-4, "ent_coef": 0.01, **hyper}
     preset = hyper.pop("policy_kwargs")["features_extractor_kwargs"]["voxel_preset"]
-    model = MAPPO.load(str(START[preset]), env=venv, device="cpu", seed=0, **hyper)
+    # weights only: the start checkpoints predate the env's primitive_mask entry (the policy applies it)
+    model = MAPPO.from_weights(str(START[preset]), venv, seed=0, **hyper)
     fe = model.policy.features_extractor
     if fe.voxel_pool != VOXEL_PRESETS[preset]["pool"]:
         raise RuntimeError(f"{START[preset].name} does not hold the {preset!r} voxel front end")

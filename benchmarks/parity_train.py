@@ -78,7 +78,7 @@ def evaluate(zip_path: Path, cfg: "train_mappo.Config") -> tuple[float, float]:
 
     returns, tracking = [], []
     venv = train_mappo.make_env(replace(cfg, n_envs=1))
-    model = MAPPO.load(str(zip_path), env=venv, device="cpu")
+    model = MAPPO.from_weights(str(zip_path), venv)  # runs from before the primitive_mask entry load too
     for seed in VALIDATION_SEEDS:
         venv.seed(seed)
         obs = venv.reset()

@@ -9,7 +9,8 @@ every visited state with the expert's action.
 After each round the policy is re-fitted on everything collected so far. The expert reads the
 obstacle map; the student only gets its own observation (voxels, graph, self state).
 Writes <out>/final.zip (a MAPPO checkpoint), <out>/bc_log.json, <out>/config.json and the curve of the
-behaviour-cloning fits: <out>/bc_progress.csv (one row per epoch) and <out>/training_curve.png.
+behaviour-cloning fits: <out>/bc_progress.csv (one row per epoch) and <out>/training_curve.png;
+SB3's logger writes the same per epoch to <out>/progress.csv (and ``--tensorboard DIR``).
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ import numpy as np
 import torch
 from _config import config_parser
 from _curves import line_plot
+from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output_format
+from tqdm.auto import tqdm
 
 from gym_uav_formation.baselines import IAPFController, VRBController
 from gym_uav_formation.rewards import RewardConfig
@@ -56,6 +59,8 @@ class Config:
     init: str = ""  # start from this checkpoint instead of a fresh policy
     voxel_preset: str = "paper"  # voxel front end of a fresh policy (policies.features.VOXEL_PRESETS), as train_mappo.py
     student_shield: bool = False  # fly the student behind its collision shield (as it is deployed)
+    tensorboard: str = ""  # also log the cloning fits to this TensorBoard directory (SB3's logger)
+    progress: bool = False  # a progress bar over the cloning epochs
 
 
 def parse() -> Config:
@@ -77,8 +82,14 @@ def main(cfg: Config) -> Path:
     (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
     venv = make_formation_vec_env(1, seed=cfg.seed, **env_kwargs(cfg))  # gives the model its spaces
     policy_kwargs = dict(features_extractor_kwargs=dict(voxel_preset=cfg.voxel_preset))
-    model = (MAPPO.load(cfg.init, env=venv, device="cpu") if cfg.init
+    # from_weights: a checkpoint from before the env's primitive_mask entry loads too
+    model = (MAPPO.from_weights(cfg.init, venv, seed=cfg.seed) if cfg.init
              else MAPPO(venv, seed=cfg.seed, device="cpu", policy_kwargs=policy_kwargs))
+    formats = [make_output_format("stdout", str(out)), CSVOutputFormat(str(out / "progress.csv"))]
+    if cfg.tensorboard:
+        formats.append(make_output_format("tensorboard", cfg.tensorboard))
+    logger = Logger(str(out), formats)
+    bar = tqdm(total=cfg.rounds * cfg.epochs, unit="epoch", disable=not cfg.progress)
     data, log = Dataset(), []
     t0 = time.time()
     first_student_round = 0 if cfg.init else 1
@@ -96,12 +107,21 @@ def main(cfg: Config) -> Path:
         collect(env_kwargs(cfg), expert, seeds, student=student, beta=beta, rng_seed=cfg.seed + rnd,
                 dataset=data, progress=progress)
         print(f"round {rnd}: {len(data)} samples after {time.time() - t0:.0f} s; fitting", flush=True)
+        def log_epoch(epoch: int, row: dict, rnd: int = rnd) -> None:
+            for k, v in row.items():
+                logger.record(f"bc/{k}", v)
+            logger.record("bc/round", rnd)
+            logger.record("bc/samples", len(data))
+            logger.dump(step=rnd * cfg.epochs + epoch)
+            bar.update(1)
+
         hist = behaviour_clone(model.policy, data, epochs=cfg.epochs, batch_size=cfg.batch_size,
-                               learning_rate=cfg.learning_rate, seed=cfg.seed + rnd,
-                               log=lambda e, row: print(f"  epoch {e}: " + ", ".join(f"{k} {v:.4g}" for k, v in row.items()), flush=True))
+                               learning_rate=cfg.learning_rate, seed=cfg.seed + rnd, log=log_epoch)
         log.append({"round": rnd, "beta": beta, "samples": len(data), "epochs": hist, "elapsed_s": time.time() - t0})
         model.save(out / f"round{rnd}.zip")
         (out / "bc_log.json").write_text(json.dumps(log, indent=1))
+    bar.close()
+    logger.close()
     model.save(out / "final.zip")
     venv.close()
     write_curve(log, out)
@@ -118,10 +138,23 @@ def write_curve(log: list[dict], out: Path) -> None:
     keys = list(rows[0])
     with (out / "bc_progress.csv").open("w") as f:
         f.write(",".join(keys) + "\n" + "".join(",".join(str(row[k]) for k in keys) + "\n" for row in rows))
-    acc = [row.get("primitive_accuracy", float("nan")) for row in rows]
-    starts = [i for i, row in enumerate(rows) if row["epoch"] == 0][1:]
-    line_plot(range(len(rows)), acc, "behaviour cloning: primitive accuracy per epoch (lines: DAgger rounds)",
-              out / "training_curve.png", marks=starts)
+    plot_curve(out / "bc_progress.csv", out / "training_curve.png")
+
+
+def plot_curve(progress_csv: Path, out_png: Path) -> None:
+    """The primitive accuracy of every cloning epoch, from bc_progress.csv (grey lines: DAgger rounds).
+
+    ``python -c "import sys; sys.path.insert(0, 'examples'); import pretrain_imitation as p;
+    p.plot_curve(p.Path('policies/pretrained/bc_progress.csv'), p.Path('policies/pretrained/training_curve.png'))"``
+    redraws the shipped checkpoint's curve from its committed data.
+    """
+    import csv
+
+    rows = list(csv.DictReader(progress_csv.open()))
+    acc = [float(r.get("primitive_accuracy") or "nan") for r in rows]
+    starts = [i for i, r in enumerate(rows) if int(r["epoch"]) == 0][1:]
+    line_plot(range(len(rows)), acc, "behaviour cloning (grey lines: DAgger rounds)", out_png,
+              marks=starts, xlabel="epoch (all rounds)", ylabel="primitive accuracy (matches the expert)")
 
 
 if __name__ == "__main__":

@@ -1,25 +1,36 @@
 """Train the graph MAPPO policy on FormationTracking-v0.
 
     python examples/train_mappo.py --scenario paper-medium --num-uavs 6 --dynamics kinematic \\
-        --timesteps 500000 --n-envs 2 --seed 0 --out runs/mappo
+        --timesteps 500000 --n-envs 2 --seed 1000 --out runs/mappo
 
-Every run writes <out>/checkpoints/*.zip, <out>/progress.csv (SB3's CSV logger), <out>/final.zip
-and <out>/training_curve.png. ``--resume <zip>`` continues from a checkpoint.
+Every run writes <out>/checkpoints/*.zip, <out>/latest.zip (the newest checkpoint, optimizer and
+ValueNorm state included), <out>/progress*.csv (SB3's CSV logger, one file per chunk),
+<out>/final.zip and <out>/training_curve.png (reward, collisions and tracking against agent-steps).
+
+- ``--timesteps`` is the run's total in agent-steps. ``--resume auto`` continues <out>/latest.zip
+  (``--resume <zip>`` any checkpoint) up to that total, so a long run is a sequence of chunks
+  that each stop wherever the session does.
+- ``--init <zip>`` starts from another checkpoint's weights (e.g. the imitation warm start),
+  whatever its observation space; ``--critic-warmup`` then trains the critic alone at first.
+- Keep training seeds away from the validation (100+) and test (0-9) seeds.
 """
-
 from __future__ import annotations
 
 import csv
 import json
+import os
 import time
+from collections import deque
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Optional
 
+import numpy as np
 import torch
 from _config import config_parser
-from _curves import line_plot
-from stable_baselines3.common.callbacks import CheckpointCallback
-from stable_baselines3.common.logger import configure
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output_format
+from stable_baselines3.common.save_util import load_from_zip_file
 
 from gym_uav_formation.rewards import RewardConfig
 from policies.mappo import MAPPO
@@ -41,11 +52,23 @@ class Config:
     voxel_preset: str = "paper"  # policies.features.VOXEL_PRESETS: "paper" or "light"
     learner_threads: int = 2  # torch threads for PPO updates (the env subprocesses idle meanwhile); 0 = torch_threads
     learning_rate: float = 3e-4
+    clip_range: float = 0.2
+    target_kl: float = 0.0  # stop a PPO update's epochs early past this KL (SB3's target_kl); 0 = never
     seed: int = 0
     out: str = "runs/mappo"
-    resume: str = ""
+    resume: str = ""  # a checkpoint to continue, or "auto": <out>/latest.zip when it exists
+    init: str = ""  # start from this checkpoint's weights (its architecture; the optimizer starts fresh)
+    critic_warmup: int = 0  # agent-steps at the start during which only the critic learns
+    actor_lr_scale: float = 1.0  # the actor and shared encoders learn at this times the learning rate
+    # with --init: sharpen the imitated policy for sampling; its deterministic actions stay the same.
+    # Sampled as cloned, it loses most of its UAVs (its categorical spreads over the expert's
+    # neighbours, its refinement std is 0.18), so PPO would first learn from crashes it never makes
+    init_logit_scale: float = 1.0  # primitive logits x this (a colder categorical, the same argmax)
+    init_log_std: float = 0.0  # refinement log-std set to this; 0 = keep the checkpoint's
     checkpoint_every: int = 50_000  # agent-steps
     torch_threads: int = 1
+    tensorboard: str = ""  # also log to this TensorBoard directory (SB3's TensorBoard output)
+    progress: bool = False  # SB3's progress bar
     lambda_s: float = 0.1  # the paper's smoothness weight, on the snap in units of RewardConfig.snap_scale (100 m/s^4)
     ent_coef: float = 0.01
     # kinematic bodies pass through cylinders, full physics flips the Crazyflie on any touch: with
@@ -60,46 +83,161 @@ def parse() -> Config:
     return Config(**vars(ap.parse_args()))
 
 
-def make_env(cfg: Config):
-    return make_formation_vec_env(cfg.n_envs, subprocess=cfg.n_envs > 1, seed=cfg.seed, scenario=cfg.scenario,
+def make_env(cfg: Config, seed: Optional[int] = None):
+    return make_formation_vec_env(cfg.n_envs, subprocess=cfg.n_envs > 1, seed=cfg.seed if seed is None else seed, scenario=cfg.scenario,
                                   num_uavs=cfg.num_uavs, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s),
                                   collision_terminates=cfg.collision_terminates, collision_penalty=cfg.collision_penalty,
                                   crash_penalty=cfg.crash_penalty)
 
 
-def plot_curve(progress_csv: Path, out_png: Path) -> None:
-    """Mean episode return per agent against agent-steps, from SB3's CSV log."""
-    rows = list(csv.DictReader(progress_csv.open()))
-    pts = [(float(r["time/total_timesteps"]), float(r["rollout/ep_rew_mean"])) for r in rows
-           if r.get("rollout/ep_rew_mean") not in (None, "")]
-    x, y = (list(v) for v in zip(*pts)) if pts else ([], [])
-    line_plot(x, y, "mean episode return per agent vs agent-steps", out_png)
+def resume_path(cfg: Config) -> str:
+    if cfg.resume == "auto":
+        latest = Path(cfg.out) / "latest.zip"
+        return str(latest) if latest.is_file() else ""
+    return cfg.resume
+
+
+class Checkpoints(BaseCallback):
+    """Every ``every`` agent-steps: ``checkpoints/mappo_<steps>_steps.zip`` and ``latest.zip`` (replaced atomically)."""
+
+    def __init__(self, every: int, out: Path) -> None:
+        super().__init__()
+        self.every, self.out = every, out
+        self.last = None
+
+    def _on_training_start(self) -> None:
+        self.last = self.num_timesteps
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self.last >= self.every:
+            self.save()
+        return True
+
+    def save(self) -> None:
+        self.last = self.num_timesteps
+        (self.out / "checkpoints").mkdir(parents=True, exist_ok=True)
+        self.model.save(self.out / "checkpoints" / f"mappo_{self.num_timesteps}_steps.zip")
+        tmp = self.out / "latest.tmp.zip"
+        self.model.save(tmp)
+        os.replace(tmp, self.out / "latest.zip")
+
+
+class EpisodeMetrics(BaseCallback):
+    """Logs the env's episode metrics (mean over the last ``window`` finished episodes) as ``rollout/*``."""
+
+    KEYS = ("tracking_error_m", "collision_rate_pct", "formation_error_pct", "alive_pct")
+
+    def __init__(self, window: int = 20) -> None:
+        super().__init__()
+        self.recent = {k: deque(maxlen=window) for k in self.KEYS}
+
+    def _on_step(self) -> bool:
+        per_copy = self.training_env.num_agents
+        for slot, info in enumerate(self.locals["infos"]):
+            ep = info.get("episode_metrics")
+            if ep is not None and slot % per_copy == 0:  # every slot of a finished copy carries it: count it once
+                for k in self.KEYS:
+                    if k in ep:
+                        self.recent[k].append(float(ep[k]))
+        return True
+
+    def _on_rollout_end(self) -> None:
+        for k, v in self.recent.items():
+            if v:
+                self.logger.record(f"rollout/{k}", float(np.mean(v)))
+
+
+def progress_rows(out: Path) -> list[dict]:
+    """Every chunk's SB3 CSV rows, in agent-step order."""
+    rows = []
+    for f in sorted(out.glob("progress*.csv")):
+        rows += [r for r in csv.DictReader(f.open()) if r.get("time/total_timesteps")]
+    return sorted(rows, key=lambda r: float(r["time/total_timesteps"]))
+
+
+def plot_curve(rows: list[dict], out_png: Path, title: str = "graph MAPPO training"):
+    """The paper's Fig. 5 panels against agent-steps: episode reward, collision rate and tracking error."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    def series(key):
+        pts = [(float(r["time/total_timesteps"]), float(r[key])) for r in rows if r.get(key) not in (None, "")]
+        return tuple(zip(*pts)) if pts else ((), ())
+
+    panels = (("rollout/ep_rew_mean", "mean episode return per agent"), ("rollout/collision_rate_pct", "collision rate (%)"),
+              ("rollout/tracking_error_m", "tracking error (m)"))
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    for ax, (key, label) in zip(axes, panels):
+        x, y = series(key)
+        ax.plot(x, y, lw=1.5)
+        ax.set_xlabel("agent-steps")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    x, y = series("rollout/alive_pct")
+    if x:
+        twin = axes[1].twinx()
+        twin.plot(x, y, color="tab:green", lw=1, ls="--")
+        twin.set_ylabel("alive at end (%)", color="tab:green")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)
+    return fig
 
 
 def main(cfg: Config) -> Path:
     torch.set_num_threads(cfg.torch_threads)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
-    env = make_env(cfg)
+    resume = resume_path(cfg)
+    start = int(load_from_zip_file(resume, device="cpu")[0]["num_timesteps"]) if resume else 0
+    (out / f"config-{start}.json").write_text(json.dumps({**asdict(cfg), "resumed_from": resume}, indent=1))
+    env = make_env(cfg, seed=cfg.seed + start)  # a continued run meets new episodes, not the first chunk's again
     hyper = dict(n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs, learning_rate=cfg.learning_rate,
-                 ent_coef=cfg.ent_coef, seed=cfg.seed, learner_threads=cfg.learner_threads or None)
-    if cfg.resume:  # the command line, not the checkpoint, sets the hyperparameters of the continued run;
+                 ent_coef=cfg.ent_coef, clip_range=cfg.clip_range, target_kl=cfg.target_kl or None, seed=cfg.seed + start,
+                 learner_threads=cfg.learner_threads or None, critic_warmup=cfg.critic_warmup,
+                 actor_lr_scale=cfg.actor_lr_scale)
+    if resume:  # the command line, not the checkpoint, sets the hyperparameters of the continued run;
         # the architecture (voxel preset included) is the checkpoint's
-        model = MAPPO.load(cfg.resume, env=env, device="cpu", **hyper)
+        # (actor_lr_scale shapes the optimizer's parameter groups, so it stays the checkpoint's)
+        model = MAPPO.load(resume, env=env, device="cpu", **{k: v for k, v in hyper.items() if k != "actor_lr_scale"})
+    elif cfg.init:
+        model = warm_start(cfg.init, env, hyper, cfg.init_logit_scale, cfg.init_log_std or None)
     else:
         policy_kwargs = dict(features_extractor_kwargs=dict(voxel_preset=cfg.voxel_preset))
         model = MAPPO(env, device="cpu", verbose=1, policy_kwargs=policy_kwargs, **hyper)
-    model.set_logger(configure(str(out), ["stdout", "csv"]))
-    every = max(1, cfg.checkpoint_every // env.num_envs)
+    csv_name = "progress.csv" if start == 0 else f"progress-{start:08d}.csv"
+    formats = [make_output_format("stdout", str(out)), CSVOutputFormat(str(out / csv_name))]
+    if cfg.tensorboard:
+        formats.append(make_output_format("tensorboard", cfg.tensorboard))
+    model.set_logger(Logger(str(out), formats))
+    remaining = cfg.timesteps - start
     t0 = time.time()
-    model.learn(cfg.timesteps, callback=CheckpointCallback(every, str(out / "checkpoints"), name_prefix="mappo"),
-                reset_num_timesteps=True)
+    if remaining > 0:
+        saver = Checkpoints(cfg.checkpoint_every, out)
+        model.learn(remaining, callback=CallbackList([saver, EpisodeMetrics()]), reset_num_timesteps=False,
+                    progress_bar=cfg.progress)
+        saver.save()
     model.save(out / "final.zip")
-    plot_curve(out / "progress.csv", out / "training_curve.png")
-    print(f"trained {cfg.timesteps} agent-steps in {time.time() - t0:.0f} s; wrote {out}/final.zip and training_curve.png")
+    plot_curve(progress_rows(out), out / "training_curve.png")
+    print(f"trained {model.num_timesteps - start} agent-steps in {time.time() - t0:.0f} s (total {model.num_timesteps}); "
+          f"wrote {out}/final.zip, latest.zip and training_curve.png")
     env.close()
     return out / "final.zip"
+
+
+def warm_start(init: str, env, hyper: dict, logit_scale: float = 1.0, log_std: Optional[float] = None) -> MAPPO:
+    """A new model on ``env`` with the architecture and weights of checkpoint ``init`` (:meth:`MAPPO.from_weights`),
+    its primitive logits scaled by ``logit_scale`` and its refinement log-std set to ``log_std`` (see Config)."""
+    model = MAPPO.from_weights(init, env, verbose=1, **hyper)
+    with torch.no_grad():
+        model.policy.action_net.weight.mul_(logit_scale)
+        model.policy.action_net.bias.mul_(logit_scale)
+        if log_std is not None:
+            model.policy.log_std.fill_(log_std)
+    return model
 
 
 if __name__ == "__main__":

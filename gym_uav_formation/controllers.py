@@ -10,21 +10,33 @@ A *controller* drives every UAV of a :class:`~gym_uav_formation.envs.FormationTr
 
 :func:`make_controller` builds one from a *spec*:
 
-- a built-in name (:data:`BUILTIN`: ``random``, ``fly-at-target``, ``iapf``, ``vrb``, ``leader``, ``mappo``);
+- a built-in name (:data:`BUILTIN`: ``random``, ``fly-at-target``, ``iapf``, ``vrb``, ``leader``);
 - the name of an entry point in the group :data:`ENTRY_POINT_GROUP` of any installed distribution,
   e.g. in its ``pyproject.toml``::
 
       [project.entry-points."gym_uav_formation.controllers"]
       mine = "mypkg.control:MyController"
 
+  The learned policies come in this way too: this project's ``setup.cfg`` registers ``mappo``
+  and ``mappo-unshielded`` from its ``policies`` package;
 - ``module:attr`` (``attr`` a class or factory, called with the keyword arguments, or an instance);
-- a path ending in ``.zip``: a MAPPO checkpoint (:func:`policies.controllers.load_policy`, needs torch);
-- any of these followed by ``+shield``: the same controller behind the sensing-based collision
-  shield of :mod:`gym_uav_formation.shield` (a checkpoint ranks the safe primitives by its own
-  logits; other controllers get :class:`~gym_uav_formation.shield.ShieldedController`).
-  ``mappo`` is the shipped policy *with* its shield; ``mappo-unshielded`` is the bare network.
+- a checkpoint that a *resolver* in the group :data:`CHECKPOINT_GROUP` claims. A resolver is a
+  callable ``resolver(spec) -> factory | None``: it returns a factory of controllers (called with
+  the keyword arguments) for the specs it reads, ``None`` for the others, and raises
+  ``ValueError`` for a spec it reads but cannot load (a missing file). ``policies`` registers one
+  for MAPPO ``.zip`` checkpoints::
 
-This module imports no torch; ``mappo`` and ``.zip`` specs import :mod:`policies` when built.
+      [options.entry_points]
+      gym_uav_formation.checkpoints =
+          mappo-zip = policies.controllers:resolve_checkpoint
+
+- any of these followed by ``+shield``: the same controller behind the sensing-based collision
+  shield of :mod:`gym_uav_formation.shield`. A factory with ``accepts_shield = True`` is built with
+  ``shield=True`` (a learned policy ranks the safe primitives by its own logits); any other
+  controller is wrapped in :class:`~gym_uav_formation.shield.ShieldedController`.
+
+This module imports nothing from the learning package: every learned controller comes in through
+the entry points above, as a third party's would.
 """
 
 from __future__ import annotations
@@ -37,10 +49,11 @@ from typing import Any, Optional, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Controller", "BUILTIN", "ENTRY_POINT_GROUP", "available_controllers", "resolve_spec", "make_controller",
-           "checked_act", "controller_name"]
+__all__ = ["Controller", "BUILTIN", "ENTRY_POINT_GROUP", "CHECKPOINT_GROUP", "available_controllers", "controller_sources",
+           "resolve_spec", "make_controller", "checked_act", "controller_name"]
 
 ENTRY_POINT_GROUP = "gym_uav_formation.controllers"
+CHECKPOINT_GROUP = "gym_uav_formation.checkpoints"
 
 #: Built-in controller names and the ``module:attr`` they resolve to (imported on use).
 BUILTIN: dict[str, str] = {
@@ -49,8 +62,6 @@ BUILTIN: dict[str, str] = {
     "iapf": "gym_uav_formation.baselines.iapf:IAPFController",
     "vrb": "gym_uav_formation.baselines.vrb:VRBController",
     "leader": "gym_uav_formation.baselines.leader:LeaderFollowerController",
-    "mappo": "policies.controllers:load_pretrained",
-    "mappo-unshielded": "policies.controllers:load_pretrained_unshielded",
 }
 
 SHIELD_SUFFIX = "+shield"
@@ -65,8 +76,38 @@ class Controller(Protocol):
     def act(self, observations: dict) -> dict: ...
 
 
-def _entry_points() -> dict[str, importlib.metadata.EntryPoint]:
-    return {ep.name: ep for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)}
+def _entry_points(group: str = ENTRY_POINT_GROUP) -> dict[str, importlib.metadata.EntryPoint]:
+    return {ep.name: ep for ep in importlib.metadata.entry_points(group=group)}
+
+
+def _origin(ep: importlib.metadata.EntryPoint) -> str:
+    dist = getattr(ep, "dist", None)
+    return f"entry point of {dist.name}" if dist is not None else "entry point"
+
+
+def controller_sources() -> dict[str, tuple[str, str]]:
+    """``{name: (origin, target)}``: ``origin`` is ``"built-in"`` or ``"entry point of <distribution>"``."""
+    out = {name: ("built-in", target) for name, target in BUILTIN.items()}
+    for name, ep in sorted(_entry_points().items()):
+        out.setdefault(name, (_origin(ep), ep.value))
+    return out
+
+
+def checkpoint_resolvers() -> dict[str, tuple[str, str]]:
+    """``{name: (origin, target)}`` of the installed checkpoint resolvers (:data:`CHECKPOINT_GROUP`)."""
+    return {name: (_origin(ep), ep.value) for name, ep in sorted(_entry_points(CHECKPOINT_GROUP).items())}
+
+
+def _resolve_checkpoint(spec: str) -> Any:
+    for name, ep in sorted(_entry_points(CHECKPOINT_GROUP).items()):
+        try:
+            resolver = ep.load()
+        except (ImportError, AttributeError):
+            continue  # a resolver whose package cannot load (e.g. torch missing) claims nothing
+        factory = resolver(spec)
+        if factory is not None:
+            return factory
+    return None
 
 
 def available_controllers() -> dict[str, str]:
@@ -128,14 +169,15 @@ def resolve_spec(spec: str) -> Any:
             return eps[spec].load()
         except (ImportError, AttributeError) as exc:
             raise ValueError(f"controller {spec!r} (entry point {eps[spec].value!r}) cannot be loaded: {exc}") from None
-    if spec.endswith(".zip"):
-        if not os.path.isfile(spec):
-            raise ValueError(f"controller checkpoint {spec!r} does not exist")
-        return spec
-    if ":" in spec:
+    if ":" in spec and not os.path.exists(spec):
         return _import_attr(spec, spec)
+    factory = _resolve_checkpoint(spec)
+    if factory is not None:
+        return factory
     names = ", ".join(available_controllers())
-    raise ValueError(f"unknown controller {spec!r}; available: {names}; or give 'module:attr' or a .zip checkpoint")
+    readers = ", ".join(checkpoint_resolvers()) or "none installed"
+    raise ValueError(f"unknown controller {spec!r}; available: {names}; or give 'module:attr' or a checkpoint that an "
+                     f"installed resolver reads (resolvers: {readers}; the train extra adds MAPPO .zip files)")
 
 
 def _has_protocol(obj: Any) -> bool:
@@ -151,19 +193,15 @@ def make_controller(spec: str, **kwargs: Any) -> Controller:
     """
     if isinstance(spec, str) and spec.strip().endswith(SHIELD_SUFFIX):
         inner = spec.strip()[: -len(SHIELD_SUFFIX)]
-        if inner in ("mappo", "mappo-unshielded") or inner.endswith(".zip"):  # the policy ranks by its logits
-            return make_controller("mappo" if inner.startswith("mappo") else inner, **{**kwargs, "shield": True})
+        if getattr(resolve_spec(inner), "accepts_shield", False):  # a learned policy ranks by its own logits
+            return make_controller(inner, **{**kwargs, "shield": True})
         from gym_uav_formation.shield import ShieldedController
 
         ctrl = ShieldedController(make_controller(inner, **kwargs))
         ctrl.name = spec.strip()
         return ctrl
     target = resolve_spec(spec)
-    if isinstance(target, str):  # a .zip checkpoint
-        from policies.controllers import load_policy
-
-        ctrl = load_policy(target, **kwargs)
-    elif isinstance(target, type) or (callable(target) and not _has_protocol(target)):
+    if isinstance(target, type) or (callable(target) and not _has_protocol(target)):
         ctrl = target(**kwargs)  # a class or a factory
     else:
         if kwargs:

@@ -38,7 +38,7 @@ from gym_uav_formation.planning.primitives import PrimitiveLibrary, RefinementBo
 from gym_uav_formation.sensing.config import SensorConfig
 from gym_uav_formation.sim.crazyflie import CrazyflieParams, load_crazyflie
 
-__all__ = ["eroded_depth", "point_clearance", "primitive_clearance", "shield_choice", "ShieldedController"]
+__all__ = ["eroded_depth", "path_clearance", "point_clearance", "primitive_clearance", "shield_choice", "ShieldedController"]
 
 
 def eroded_depth(depth_channel: np.ndarray, config: SensorConfig, margin: float) -> np.ndarray:
@@ -46,14 +46,18 @@ def eroded_depth(depth_channel: np.ndarray, config: SensorConfig, margin: float)
 
     A min-filter over a square of half-width ``ceil(margin / resolution)`` cells, minus ``margin``.
     """
-    d = np.asarray(depth_channel, dtype=np.float64) * config.depth
+    d = np.asarray(depth_channel, dtype=np.float32) * np.float32(config.depth)  # float32: the map's own precision
     r = int(np.ceil(max(margin, 0.0) / config.resolution - 1e-9))
-    if r > 0:  # separable min-filter with edge padding (the window's border is not an obstacle)
+    if r > 0:  # separable min-filter with edge padding (the window's border is not an obstacle), in place
         n, nz, ny = d.shape
         p = np.pad(d, ((0, 0), (r, r), (0, 0)), mode="edge")
-        d = np.min(np.stack([p[:, k:k + nz] for k in range(2 * r + 1)]), axis=0)
+        d = p[:, 0:nz].copy()
+        for k in range(1, 2 * r + 1):
+            np.minimum(d, p[:, k:k + nz], out=d)
         p = np.pad(d, ((0, 0), (0, 0), (r, r)), mode="edge")
-        d = np.min(np.stack([p[:, :, k:k + ny] for k in range(2 * r + 1)]), axis=0)
+        d = p[:, :, 0:ny].copy()
+        for k in range(1, 2 * r + 1):
+            np.minimum(d, p[:, :, k:k + ny], out=d)
     return d - margin
 
 
@@ -123,12 +127,35 @@ def primitive_clearance(
                            np.zeros(n * p), params, library=library or PrimitiveLibrary(), bounds=bounds, timing=timing)
     times = np.linspace(horizon / samples, horizon, samples)
     pts = traj.evaluate(times).reshape(samples, n, p, 3).transpose(1, 2, 0, 3)  # (N, P, S, 3)
+    return path_clearance(pts, times, voxels, margin=margin, config=config, neighbours=neighbours,
+                          neighbour_mask=neighbour_mask, neighbour_margin=neighbour_margin,
+                          neighbour_horizon=neighbour_horizon)
+
+
+def path_clearance(
+    points: np.ndarray,
+    times: np.ndarray,
+    voxels: np.ndarray,
+    *,
+    margin: float = 0.3,
+    config: SensorConfig = SensorConfig(),
+    neighbours: Optional[np.ndarray] = None,
+    neighbour_mask: Optional[np.ndarray] = None,
+    neighbour_margin: float = 0.4,
+    neighbour_horizon: float = 0.5,
+) -> np.ndarray:
+    """Worst clearance (m) of sampled heading-frame paths: points (N, P, S, 3) at ``times`` (S,) -> (N, P).
+
+    Steps 3 and the neighbour test of the module docstring; :func:`primitive_clearance` and
+    :mod:`gym_uav_formation.action_mask` score their paths with it.
+    """
+    n = points.shape[0]
     depth = eroded_depth(voxels[:, 0], config, margin)
-    clear = point_clearance(pts, depth, config).min(axis=-1)
-    blind = ~voxels.reshape(n, -1).any(axis=1)  # no map at all: nothing to check against
+    clear = point_clearance(points, depth, config).min(axis=-1)
+    blind = ~np.asarray(voxels).reshape(n, -1).any(axis=1)  # no map at all: nothing to check against
     clear[blind] = np.inf
     if neighbours is not None:
-        clear = np.minimum(clear, _neighbour_clearance(pts, times, neighbours, neighbour_mask, neighbour_margin,
+        clear = np.minimum(clear, _neighbour_clearance(points, times, neighbours, neighbour_mask, neighbour_margin,
                                                        neighbour_horizon))
     return clear
 
@@ -141,6 +168,10 @@ def _neighbour_clearance(pts: np.ndarray, times: np.ndarray, neighbours: np.ndar
     if nb.ndim != 3 or nb.shape[0] != n or nb.shape[2] < 6:
         raise ValueError(f"neighbours must have shape ({n}, M, >= 6), got {nb.shape}")
     real = np.ones(nb.shape[:2], bool) if mask is None else np.asarray(mask) > 0.5
+    keep = real.any(axis=0)  # padding columns that no UAV uses cost nothing
+    nb, real = nb[:, keep], real[:, keep]
+    if nb.shape[1] == 0:
+        return np.full(pts.shape[:2], np.inf)
     early = times <= horizon + 1e-9
     pred = nb[:, :, None, :3] + nb[:, :, None, 3:6] * times[None, None, early, None]  # (N, M, S', 3)
     gap = np.linalg.norm(pts[:, :, None, early, :] - pred[:, None], axis=-1)  # (N, P, M, S')

@@ -1,14 +1,28 @@
-"""Learning stack (graph MAPPO) for gym_uav_formation; torch is imported only in this package.
+"""The learning stack of gym_uav_formation: the graph MAPPO policy on stable-baselines3 (needs the ``train`` extra).
 
-Built so far (issue 6 is in progress):
+The only package of the project that imports torch. Its public API:
 
-- :mod:`policies.voxel_encoder`: the voxel CNN (multi-dilation stem, depthwise-separable
-  residual stages, squeeze-and-excitation, global pooling);
-- :mod:`policies.graph_attention`: the conflict-aware graph attention of eq. 6-7;
-- :mod:`policies.distribution`: the hybrid (primitive + refinement) SB3 ``Distribution``;
-- :mod:`policies.vec_env`: the PettingZoo-to-SB3 vector env (agents as slots, global state,
-  absorbing slots for crashed UAVs, subprocess workers).
+- :class:`MAPPO` (:mod:`policies.mappo`): SB3's PPO with ValueNorm, the first-epoch ratio check,
+  learner threads, a critic warm-up and an actor learning-rate scale;
+- :class:`GraphMAPPOPolicy` (:mod:`policies.policy`): the actor-critic policy (voxel CNN, conflict-aware
+  graph attention, hybrid primitive + refinement distribution with the env's primitive mask,
+  centralized critic);
+- :func:`make_formation_vec_env` (:mod:`policies.vec_env`): the PettingZoo-to-SB3 vector env
+  (one slot per agent, global state for the critic, absorbing slots for crashed UAVs);
+- :func:`load_pretrained` and :func:`load_policy` (:mod:`policies.controllers`): checkpoints as
+  controllers with the ``act(observations)`` protocol;
+- :func:`export_torchscript` (:mod:`policies.export`): the deterministic actor as a TorchScript file.
 
-Still to come: the actor-critic policy with its centralized critic, the MAPPO algorithm,
-training and evaluation scripts, and a pretrained checkpoint.
+Submodules: :mod:`policies.voxel_encoder`, :mod:`policies.graph_attention`,
+:mod:`policies.distribution`, :mod:`policies.features`, :mod:`policies.rollout_buffer`,
+:mod:`policies.value_norm` and :mod:`policies.imitation` (the DAgger warm start).
 """
+
+from policies.controllers import PolicyController, SB3Controller, load_policy, load_pretrained
+from policies.export import export_torchscript
+from policies.mappo import MAPPO
+from policies.policy import GraphMAPPOPolicy
+from policies.vec_env import PettingZooVecEnv, make_formation_vec_env
+
+__all__ = ["MAPPO", "GraphMAPPOPolicy", "PolicyController", "SB3Controller", "PettingZooVecEnv", "export_torchscript",
+           "load_policy", "load_pretrained", "make_formation_vec_env"]

@@ -10,8 +10,9 @@ global ``state`` is for its critic), so a controller needs nothing but what the 
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Callable, Optional
 
 import numpy as np
 import torch
@@ -31,6 +32,10 @@ class PolicyController:
     """A trained :class:`policies.policy.GraphMAPPOPolicy` behind the ``act`` protocol.
 
     Deterministic by default (the most likely primitive and its mean refinement).
+    ``primitive_mask`` (default: as the policy was trained, :attr:`GraphMAPPOPolicy.masked`): the
+    primitive categorical is restricted to the primitives of the observation's ``primitive_mask``
+    entry (computed from the observation with :func:`gym_uav_formation.action_mask.primitive_mask`
+    when the entry is absent), exactly as in training.
     With ``shield=True`` the primitive is chosen among those that
     :func:`gym_uav_formation.shield.primitive_clearance` finds clear of the agent's own voxel map
     (each with the refinement the policy gives it; with ``shield_neighbours`` also clear of the
@@ -40,8 +45,9 @@ class PolicyController:
     """
 
     def __init__(self, policy, deterministic: bool = True, shield: bool = False, shield_horizon: float = 1.0,
-                 shield_margin: float = 0.3, shield_neighbours: bool = True) -> None:
+                 shield_margin: float = 0.3, shield_neighbours: bool = True, primitive_mask: Optional[bool] = None) -> None:
         self._shield_params = None
+        self.primitive_mask = bool(getattr(policy, "masked", False)) if primitive_mask is None else bool(primitive_mask)
         if shield:
             from gym_uav_formation.shield import _check_settings
             from gym_uav_formation.sim.crazyflie import load_crazyflie
@@ -55,6 +61,7 @@ class PolicyController:
         self.keys = [k for k in ("self", "voxels", "nodes", "edges", "mask")]
         self.interventions = 0
         self._plan: dict = {}  # the env's planning keywords for the shield, set by reset
+        self._mask_kwargs: dict = {}  # the env's action semantics for masks computed here, set by reset
 
     def reset(self, env_info: Optional[dict] = None) -> None:
         self.interventions = 0
@@ -62,6 +69,23 @@ class PolicyController:
             from gym_uav_formation.shield import env_planning
 
             self._plan = env_planning(env_info)
+        env = (env_info or {}).get("env")
+        self._mask_kwargs = {}
+        if env is not None and hasattr(env, "planner_kwargs"):
+            self._mask_kwargs = {"library": env.library, "bounds": env.refinement_bounds, "timing": env.segment_timing,
+                                 "params": env.world.params, "config": getattr(env, "mask_config", None)}
+            self._mask_kwargs = {k: v for k, v in self._mask_kwargs.items() if v is not None}
+
+    def _masks(self, observations: dict, agents: list[str]) -> torch.Tensor:
+        if all("primitive_mask" in observations[a] for a in agents):
+            rows = np.stack([observations[a]["primitive_mask"] for a in agents])
+        else:
+            from gym_uav_formation.action_mask import primitive_mask
+
+            obs = [observations[a] for a in agents]
+            rows = primitive_mask(np.stack([o["self"][:3] for o in obs]), np.stack([o["voxels"] for o in obs]),
+                                  np.stack([o["nodes"] for o in obs]), np.stack([o["mask"] for o in obs]), **self._mask_kwargs)
+        return torch.as_tensor(rows)
 
     @torch.no_grad()
     def act(self, observations: dict[str, dict[str, np.ndarray]]) -> ActionDict:
@@ -72,7 +96,7 @@ class PolicyController:
         pol = self.policy
         features = pol.features_extractor.actor_features(batch)
         latent = pol.mlp_extractor.policy_net(features)
-        dist = pol._get_action_dist_from_latent(latent)
+        dist = pol._get_action_dist_from_latent(latent, self._masks(observations, agents) if self.primitive_mask else None)
         if self.shield:
             flat = self._shielded(dist, batch)
         else:
@@ -126,9 +150,28 @@ def load_pretrained(deterministic: bool = True, shield: bool = True, **kwargs: A
     return load_policy(PRETRAINED, deterministic, shield=shield, **kwargs)
 
 
-def load_pretrained_unshielded(deterministic: bool = True) -> PolicyController:
+def load_pretrained_unshielded(deterministic: bool = True, **kwargs: Any) -> PolicyController:
     """The shipped checkpoint without the shield: the bare network's decisions."""
-    return load_pretrained(deterministic, shield=False)
+    return load_pretrained(deterministic, **{"shield": False, **kwargs})
+
+
+def resolve_checkpoint(spec: str) -> Optional[Callable[..., PolicyController]]:
+    """The ``gym_uav_formation.checkpoints`` resolver of this package: a factory for MAPPO ``.zip`` specs.
+
+    Returns None for any other spec; raises ``ValueError`` for a ``.zip`` that does not exist.
+    """
+    if not spec.endswith(".zip"):
+        return None
+    if not Path(spec).is_file():
+        raise ValueError(f"controller checkpoint {spec!r} does not exist")
+    factory = functools.partial(load_policy, spec)
+    factory.accepts_shield = True  # type: ignore[attr-defined]
+    return factory
+
+
+# `<spec>+shield` builds these with shield=True (the policy ranks the safe primitives by its own logits)
+for _f in (load_policy, load_pretrained, load_pretrained_unshielded):
+    _f.accepts_shield = True  # type: ignore[attr-defined]
 
 
 class SB3Controller:

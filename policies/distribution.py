@@ -12,6 +12,14 @@ SB3 sees the action as a flat ``Box`` of shape ``(1 + refine_dim,)``: ``[k (floa
 buffer and only a clipped copy goes to ``env.step``; the env wrapper rounds and clips ``k``).
 ``log_prob`` rounds and clips column 0 to an integer index. Use ``squash_output=False``, ``use_sde=False``.
 
+Primitive mask (optional, ``proba_distribution(..., primitive_mask=m)``): ``pi_d`` becomes the
+categorical over the allowed primitives only, ``softmax`` of the logits with the masked ones set
+to :data:`MASKED_LOGIT` (as sb3-contrib's ``MaskableCategorical``: a finite value, so a masked
+primitive has probability 0 and a log-probability that stays finite). ``sample``, ``mode``,
+``log_prob`` and ``entropy`` all use it, so training optimises the distribution that deployment
+samples. A row with no allowed primitive (an absorbing slot of a crashed UAV has an all-zero
+mask) is left unmasked.
+
 Entropy: ``entropy() = w_d * H_d + w_p * H_p``. The 9-dim Gaussian entropy (about 12.8 nats at std 1,
 ``9 * (0.5 * log(2 pi e) + log_std)``) is a differential entropy in arbitrary units and dwarfs
 ``H_d <= log 15 ~ 2.7``: unweighted, the ``ent_coef`` bonus would be mostly a constant push on the 9
@@ -31,7 +39,22 @@ from stable_baselines3.common.distributions import Distribution
 from torch import nn
 from torch.distributions import Categorical, Normal
 
-__all__ = ["HybridActionDistribution"]
+__all__ = ["HybridActionDistribution", "MASKED_LOGIT", "apply_primitive_mask"]
+
+MASKED_LOGIT = -1e8
+"""Logit of a masked primitive: ``exp`` underflows to 0 in float32, and ``0 * MASKED_LOGIT`` is 0 in the entropy."""
+
+
+def apply_primitive_mask(logits: torch.Tensor, primitive_mask: Optional[torch.Tensor]) -> torch.Tensor:
+    """``(B, K)`` logits with the primitives where ``primitive_mask <= 0.5`` set to :data:`MASKED_LOGIT`.
+
+    Rows whose mask allows nothing keep all their logits. ``None`` returns ``logits`` unchanged.
+    """
+    if primitive_mask is None:
+        return logits
+    allowed = primitive_mask.to(logits.device).float() > 0.5
+    allowed = allowed | ~allowed.any(dim=-1, keepdim=True)
+    return logits.masked_fill(~allowed, MASKED_LOGIT)
 
 SelfHybrid = TypeVar("SelfHybrid", bound="HybridActionDistribution")
 
@@ -109,16 +132,18 @@ class HybridActionDistribution(Distribution):
         self.embedding, self.refine_net, self.log_std = embedding, refine_net, log_std
         return action_logits, embedding, refine_net, log_std
 
-    def proba_distribution(self: SelfHybrid, action_logits: torch.Tensor, latent: torch.Tensor) -> SelfHybrid:
+    def proba_distribution(self: SelfHybrid, action_logits: torch.Tensor, latent: torch.Tensor,
+                           primitive_mask: Optional[torch.Tensor] = None) -> SelfHybrid:
         """Set the distribution for a batch.
 
         :param action_logits: ``(B, K)`` primitive logits (``action_logits(latent)``).
         :param latent: ``(B, latent_dim)`` actor latent, fed to the conditional MLP.
+        :param primitive_mask: optional ``(B, K)``, 1 for the allowed primitives (module docstring).
         :return: self
         """
         if self.refine_net is None:
             raise RuntimeError("call proba_distribution_net before proba_distribution")
-        self.distribution = Categorical(logits=action_logits)
+        self.distribution = Categorical(logits=apply_primitive_mask(action_logits, primitive_mask))
         self.latent = latent
         return self
 

@@ -33,17 +33,39 @@ class MAPPO(PPO):
     - ``compact_buffer`` (default on): the rollout buffer stores the voxel maps already pooled the way
       the extractor pools them (:class:`policies.rollout_buffer.CompactDictRolloutBuffer`), once
       per sample instead of once per epoch; the log-probs and values are unchanged.
+    - ``critic_warmup`` (agent-steps, default 0): while ``num_timesteps`` is below it, only the
+      critic's own modules learn (the state encoder, the value MLP and head); the actor and the
+      shared observation encoders stay as they are. For a warm start from imitation: PPO's
+      advantages come from the critic, and a critic fitted to another policy's returns would pull
+      the imitated actor off course in the first updates.
+    - ``actor_lr_scale`` (default 1): the optimizer gets two parameter groups, the critic's own
+      modules at the learning rate and everything else (actor and shared encoders) at
+      ``actor_lr_scale`` times it. For fine-tuning a sharp imitated policy, whose log-probabilities
+      move fast, next to a critic that must catch up. With 1 there is one group, as SB3 builds it.
     """
 
     def __init__(self, env, policy=GraphMAPPOPolicy, *, learner_threads: Optional[int] = None,
-                 compact_buffer: bool = True, **kwargs: Any) -> None:
+                 compact_buffer: bool = True, critic_warmup: int = 0, actor_lr_scale: float = 1.0,
+                 **kwargs: Any) -> None:
+        if not (0.0 < actor_lr_scale <= 1e3):
+            raise ValueError(f"actor_lr_scale must be > 0, got {actor_lr_scale!r}")
+        self.actor_lr_scale = float(actor_lr_scale)
         self.learner_threads = learner_threads
+        self.critic_warmup = int(critic_warmup)
         self.compact_buffer = compact_buffer
         super().__init__(policy, env, **{**PAPER_DEFAULTS, **kwargs})
         self.initial_ratio_deviation = float("nan")
 
     def _setup_model(self) -> None:
         super()._setup_model()
+        if getattr(self, "actor_lr_scale", 1.0) != 1.0:
+            critic = self.critic_parameters()
+            ids = {id(p) for p in critic}
+            rest = [p for p in self.policy.parameters() if id(p) not in ids]
+            lr = self.lr_schedule(1)
+            self.policy.optimizer = self.policy.optimizer_class(
+                [{"params": critic, "lr_scale": 1.0}, {"params": rest, "lr_scale": self.actor_lr_scale}],
+                lr=lr, **self.policy.optimizer_kwargs)
         fe = getattr(self.policy, "features_extractor", None)
         if (self.compact_buffer and isinstance(self.rollout_buffer, DictRolloutBuffer)
                 and getattr(fe, "use_voxels", False) and fe.voxel_pool > 1):
@@ -52,6 +74,21 @@ class MAPPO(PPO):
                 gae_lambda=self.gae_lambda, n_envs=self.n_envs,
                 transforms={"voxels": (fe.pool_voxels_numpy, fe.pooled_voxel_shape)})
 
+    @classmethod
+    def from_weights(cls, path: str, env, **kwargs: Any) -> "MAPPO":
+        """A new model on ``env`` with the architecture (policy kwargs) and the policy weights of checkpoint ``path``.
+
+        Unlike :meth:`load`, the observation space may differ in entries the networks do not read
+        (``primitive_mask``, added after the imitation checkpoint was trained), and the optimizer,
+        the step count and the hyperparameters (``kwargs``) start fresh.
+        """
+        from stable_baselines3.common.save_util import load_from_zip_file
+
+        data, params, _ = load_from_zip_file(path, device="cpu")
+        model = cls(env, device="cpu", policy_kwargs=data["policy_kwargs"], **kwargs)
+        model.policy.load_state_dict(params["policy"], strict=True)
+        return model
+
     def _ratio_deviation(self) -> float:
         worst = 0.0
         with torch.no_grad():
@@ -59,6 +96,12 @@ class MAPPO(PPO):
                 _, log_prob, _ = self.policy.evaluate_actions(batch.observations, batch.actions)
                 worst = max(worst, float((torch.exp(log_prob - batch.old_log_prob) - 1).abs().max()))
         return worst
+
+    def _update_learning_rate(self, optimizers) -> None:
+        super()._update_learning_rate(optimizers)
+        for opt in optimizers if isinstance(optimizers, list) else [optimizers]:
+            for group in opt.param_groups:
+                group["lr"] *= group.get("lr_scale", 1.0)
 
     def train(self) -> None:
         # env workers idle while the learner runs: give it the cores, then hand them back for rollouts
@@ -70,7 +113,28 @@ class MAPPO(PPO):
         finally:
             torch.set_num_threads(before)
 
+    def critic_parameters(self) -> list[torch.nn.Parameter]:
+        """The parameters only the value loss uses: the state encoder, the value MLP and the value head."""
+        fe, mlp = self.policy.features_extractor, self.policy.mlp_extractor
+        mods = [getattr(fe, "slot_net", None), getattr(fe, "pool_net", None), mlp.value_net, self.policy.value_net]
+        return [p for m in mods if m is not None for p in m.parameters()]
+
     def _train(self) -> None:
+        warm = self.num_timesteps < self.critic_warmup
+        self.logger.record("train/critic_warmup", int(warm))
+        if not warm:
+            return self._ppo_train()
+        critic = {id(p) for p in self.critic_parameters()}
+        frozen = [p for p in self.policy.parameters() if id(p) not in critic and p.requires_grad]
+        for p in frozen:
+            p.requires_grad_(False)
+        try:
+            self._ppo_train()
+        finally:
+            for p in frozen:
+                p.requires_grad_(True)
+
+    def _ppo_train(self) -> None:
         self.policy.set_training_mode(False)
         self.initial_ratio_deviation = self._ratio_deviation()
         self.logger.record("train/initial_ratio_deviation", self.initial_ratio_deviation)

@@ -12,19 +12,27 @@ from policies.distribution import HybridActionDistribution
 from policies.features import GraphFeaturesExtractor, SplitMlpExtractor
 from policies.value_norm import ValueNorm
 
+MASK_KEY = "primitive_mask"
+
 
 class GraphMAPPOPolicy(ActorCriticPolicy):
     """Actor: local observation -> hybrid (primitive, refinement) distribution. Critic: local + global state.
 
     Extra keywords: ``pi``/``vf`` hidden sizes of the split MLP extractor, ``log_std_init``,
     ``entropy_weights`` (categorical, Gaussian), ``value_norm`` (MAPPO's ValueNorm: the value head
-    predicts normalized returns, and :meth:`predict_values` returns them de-normalized).
+    predicts normalized returns, and :meth:`predict_values` returns them de-normalized),
+    ``use_primitive_mask`` (default True: when the observation space has the env's ``primitive_mask``
+    entry, the primitive categorical is masked with it in rollouts, log-probabilities and entropy;
+    see :mod:`policies.distribution`). Checkpoints from spaces without the entry stay unmasked.
     """
 
     def __init__(self, observation_space, action_space, lr_schedule, *, pi: Optional[list[int]] = None,
                  vf: Optional[list[int]] = None, log_std_init: float = -0.5, entropy_weights: tuple[float, float] = (1.0, 0.1),
-                 value_norm: bool = True, features_extractor_kwargs: Optional[dict] = None, **kwargs: Any) -> None:
+                 value_norm: bool = True, use_primitive_mask: bool = True, features_extractor_kwargs: Optional[dict] = None,
+                 **kwargs: Any) -> None:
         self._pi, self._vf = pi or [128], vf or [128]
+        self._use_primitive_mask = bool(use_primitive_mask)
+        self.masked = self._use_primitive_mask and MASK_KEY in getattr(observation_space, "spaces", {})
         self._log_std_init, self._entropy_weights = log_std_init, entropy_weights
         self.use_value_norm = value_norm
         self.normalized_values = False  # True while MAPPO.train() compares values in normalized space
@@ -50,21 +58,36 @@ class GraphMAPPOPolicy(ActorCriticPolicy):
                 module.apply(lambda m, g=gain: self.init_weights(m, gain=g))
         self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
 
-    def _get_action_dist_from_latent(self, latent_pi: torch.Tensor) -> HybridActionDistribution:
-        return self.action_dist.proba_distribution(self.action_net(latent_pi), latent_pi)
+    def _get_action_dist_from_latent(self, latent_pi: torch.Tensor,
+                                     primitive_mask: Optional[torch.Tensor] = None) -> HybridActionDistribution:
+        return self.action_dist.proba_distribution(self.action_net(latent_pi), latent_pi, primitive_mask)
+
+    def primitive_mask_of(self, obs) -> Optional[torch.Tensor]:
+        """The ``primitive_mask`` entry of a batch of observations, or None when this policy is unmasked."""
+        return obs[MASK_KEY] if self.masked else None
+
+    # SB3's three entry points, with the mask passed to the distribution
+    def forward(self, obs, deterministic: bool = False):
+        latent_pi, latent_vf = self.mlp_extractor(self.extract_features(obs))
+        values = self.value_net(latent_vf)
+        distribution = self._get_action_dist_from_latent(latent_pi, self.primitive_mask_of(obs))
+        actions = distribution.get_actions(deterministic=deterministic)
+        log_prob = distribution.log_prob(actions)
+        return actions.reshape((-1, *self.action_space.shape)), self._denorm(values), log_prob
+
+    def evaluate_actions(self, obs, actions):
+        latent_pi, latent_vf = self.mlp_extractor(self.extract_features(obs))
+        distribution = self._get_action_dist_from_latent(latent_pi, self.primitive_mask_of(obs))
+        return self._denorm(self.value_net(latent_vf)), distribution.log_prob(actions), distribution.entropy()
+
+    def get_distribution(self, obs) -> HybridActionDistribution:
+        latent_pi = self.mlp_extractor.forward_actor(self.extract_features(obs))
+        return self._get_action_dist_from_latent(latent_pi, self.primitive_mask_of(obs))
 
     def _denorm(self, values: torch.Tensor) -> torch.Tensor:
         if self.use_value_norm and not self.normalized_values:
             return self.value_normalizer.denormalize(values)
         return values
-
-    def forward(self, obs, deterministic: bool = False):
-        actions, values, log_prob = super().forward(obs, deterministic)
-        return actions, self._denorm(values), log_prob
-
-    def evaluate_actions(self, obs, actions):
-        values, log_prob, entropy = super().evaluate_actions(obs, actions)
-        return self._denorm(values), log_prob, entropy
 
     def predict_values(self, obs) -> torch.Tensor:
         return self._denorm(super().predict_values(obs))
@@ -72,7 +95,7 @@ class GraphMAPPOPolicy(ActorCriticPolicy):
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data.update(pi=self._pi, vf=self._vf, log_std_init=self._log_std_init, entropy_weights=self._entropy_weights,
-                    value_norm=self.use_value_norm)
+                    value_norm=self.use_value_norm, use_primitive_mask=self._use_primitive_mask)
         for key in ("features_extractor_class", "share_features_extractor", "use_sde", "squash_output", "full_std",
                     "use_expln", "sde_net_arch", "log_std_init_"):
             data.pop(key, None)

@@ -42,3 +42,59 @@ def test_training_scripts_parse_boolean_flags(monkeypatch):
     assert pretrain.parse().student_shield is True
     monkeypatch.setattr(sys, "argv", ["pretrain_imitation.py", "--no-student-shield"])
     assert pretrain.parse().student_shield is False
+
+
+def test_train_mappo_writes_tensorboard_events_and_resumes(monkeypatch, tmp_path):
+    """--tensorboard DIR gives event files that TensorBoard's reader parses; --resume auto continues the count."""
+    import importlib.util
+
+    import pytest
+
+    pytest.importorskip("tensorboard")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    monkeypatch.syspath_prepend(str(ROOT / "examples"))
+    spec = importlib.util.spec_from_file_location("train_mappo", ROOT / "examples" / "train_mappo.py")
+    train = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "train_mappo", train)
+    spec.loader.exec_module(train)
+    tb = tmp_path / "tb"
+    cfg = train.Config(scenario="paper-low", num_uavs=3, dynamics="kinematic", timesteps=96, n_envs=1, n_steps=16,
+                       batch_size=48, n_epochs=1, out=str(tmp_path / "run"), tensorboard=str(tb), checkpoint_every=48,
+                       seed=1000)
+    train.main(cfg)
+    events = list(tb.rglob("events.out.tfevents.*"))
+    assert events
+    acc = EventAccumulator(str(events[0].parent))
+    acc.Reload()
+    assert {"train/value_loss", "train/initial_ratio_deviation"} <= set(acc.Tags()["scalars"])
+    assert (tmp_path / "run" / "latest.zip").is_file() and (tmp_path / "run" / "training_curve.png").is_file()
+    train.main(train.Config(**{**cfg.__dict__, "timesteps": 192, "resume": "auto", "tensorboard": ""}))
+    rows = train.progress_rows(tmp_path / "run")
+    steps = [int(float(r["time/total_timesteps"])) for r in rows]
+    assert steps == sorted(steps) and steps[-1] == 192 and len(list((tmp_path / "run").glob("progress*.csv"))) == 2
+
+
+def test_training_curves_have_labelled_axes_with_ticks(monkeypatch, tmp_path):
+    import importlib.util
+
+    monkeypatch.syspath_prepend(str(ROOT / "examples"))
+    spec = importlib.util.spec_from_file_location("_curves", ROOT / "examples" / "_curves.py")
+    curves = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(curves)
+    fig = curves.line_plot([0, 1, 2, 3], [0.5, 0.7, 0.6, 0.8], "t", tmp_path / "c.png", marks=[2], xlabel="epoch",
+                           ylabel="accuracy")
+    ax = fig.axes[0]
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("epoch", "accuracy")
+    assert len(ax.get_xticks()) >= 3 and len(ax.get_yticks()) >= 3
+    assert (tmp_path / "c.png").stat().st_size > 5000
+    spec = importlib.util.spec_from_file_location("train_mappo", ROOT / "examples" / "train_mappo.py")
+    train = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "train_mappo", train)
+    spec.loader.exec_module(train)
+    rows = [{"time/total_timesteps": str(s), "rollout/ep_rew_mean": str(-s / 10), "rollout/collision_rate_pct": "0.1",
+             "rollout/tracking_error_m": "1.0", "rollout/alive_pct": "90"} for s in (100, 200, 300)]
+    fig = train.plot_curve(rows, tmp_path / "fig5.png")
+    labels = [(a.get_xlabel(), a.get_ylabel()) for a in fig.axes[:3]]
+    assert labels == [("agent-steps", "mean episode return per agent"), ("agent-steps", "collision rate (%)"),
+                      ("agent-steps", "tracking error (m)")]

@@ -11,7 +11,7 @@ import pytest
 import gym_uav_formation
 from gym_uav_formation.formation import make_definition
 from gym_uav_formation.harness import EvalConfig, evaluate, run_episode_job, table_rows, write_provenance, write_table
-from gym_uav_formation.harness.figures import bar_chart, trajectory_figure
+from gym_uav_formation.harness.figures import bar_chart, bar_chart_figure, trajectory_figure, trajectory_panels_figure
 from gym_uav_formation.harness.formation_defs import DEFINITION_NAMES, desired_configuration
 from gym_uav_formation.harness.tables import TABLE_I_COLUMNS
 
@@ -84,15 +84,103 @@ def test_tables_and_provenance(tmp_path):
     assert many["seeds"] == [0, 1, 4] and len(many["config"]) == 2
 
 
+def _ink(img: np.ndarray) -> float:
+    """Fraction of pixels that are not white (a blank PNG has 0)."""
+    return float((img < 245).any(axis=2).mean())
+
+
+def _tick_labels(ax, axis: str) -> list[str]:
+    ax.figure.canvas.draw()  # tick label texts are filled in when drawn
+    ticks = ax.get_xticklabels() if axis == "x" else ax.get_yticklabels()
+    return [t.get_text() for t in ticks if t.get_visible() and t.get_text()]
+
+
 def test_figures(tmp_path):
     results = evaluate(tiny(seeds=[0]), progress=False)
     tr = results[0]["trajectory"]
     one = cv2.imread(str(trajectory_figure(tmp_path / "one.png", [("a", tr)])))
     three = cv2.imread(str(trajectory_figure(tmp_path / "three.png", [("a", tr), ("b", tr), ("c", tr)])))
+    assert 600 < one.shape[1] < 2500 and 250 < one.shape[0] < 1000
     assert three.shape[0] > 2.5 * one.shape[0]  # a wide field: panels stacked
+    assert 0.02 < _ink(one) < 0.6 and 0.02 < _ink(three) < 0.6
     img = cv2.imread(str(bar_chart(tmp_path / "bars.png", ["x", "y"], {"m1": ([1.0, 2.0], [0.1, 0.2]),
                                                                          "m2": ([np.nan, np.inf], [0.0, 0.0])}, title="t")))
-    assert img is not None and img.shape[1] > 700
+    assert img is not None and 700 < img.shape[1] < 2000 and 200 < img.shape[0] < 800
+    assert _ink(img) > 0.02
+    assert np.any(np.abs(img.astype(int) - [180, 119, 31]).max(axis=2) < 8)  # tab10 blue bars (BGR)
+
+
+def test_trajectory_panels_have_labelled_axes_obstacles_paths_and_a_legend():
+    from matplotlib.collections import PatchCollection
+
+    tr = evaluate(tiny(seeds=[0]), progress=False)[0]["trajectory"]
+    fig = trajectory_panels_figure([("a (seed 0)", tr), ("b (seed 0)", tr)])
+    axes = [ax for ax in fig.axes if ax.get_visible()]
+    assert [ax.get_title() for ax in axes] == ["a (seed 0)", "b (seed 0)"]
+    n_obs, n_uav = len(tr["obstacles"]), tr["positions"].shape[1]
+    assert n_obs > 0
+    for ax in axes:
+        assert ax.get_xlabel() == "x [m]" and ax.get_ylabel() == "y [m]" and ax.get_aspect() == 1.0
+        assert len(_tick_labels(ax, "x")) >= 3 and len(_tick_labels(ax, "y")) >= 3
+        circles = [c for c in ax.collections if isinstance(c, PatchCollection)]
+        assert len(circles) == 1 and len(circles[0].get_paths()) == n_obs  # one circle per cylinder
+        lines = ax.get_lines()
+        assert len(lines) == n_uav + 1 and lines[0].get_linestyle() == "--"  # the target, then one path per UAV
+        np.testing.assert_allclose(lines[0].get_xydata(), tr["targets"][:, :2])
+        np.testing.assert_allclose(lines[1].get_xydata(), tr["positions"][:, 0, :2])
+        assert len({ln.get_color() for ln in lines[1:]}) == n_uav  # a colour per UAV
+        markers = [c for c in ax.collections if not isinstance(c, PatchCollection)]
+        np.testing.assert_allclose(markers[0].get_offsets(), tr["positions"][0, :, :2])  # start
+        np.testing.assert_allclose(markers[1].get_offsets(), tr["positions"][-1, :, :2])  # end
+    assert axes[0].get_xlim() == axes[1].get_xlim()  # a shared area, so panels compare directly
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert legend == ["obstacle (cylinder)", "target path", "UAV 0", "UAV 1", "UAV 2", "start", "end"]
+
+
+def test_bar_chart_figure_labels_axes_and_draws_mean_and_std():
+    metrics = {"Tra. Err. (m)": ([1.0, 2.0, 0.5], [0.1, 0.2, 0.0]), "Col. Rate (%)": ([np.nan, 3.0, np.inf], [0.0, 1.0, 0.0])}
+    fig = bar_chart_figure(["N=3*", "N=5", "N=8"], metrics, title="cross-scale", xlabel="setting")
+    axes = [ax for ax in fig.axes if ax.get_visible()]
+    assert [ax.get_ylabel() for ax in axes] == list(metrics)
+    assert fig.get_suptitle() == "cross-scale"
+    for ax in axes:
+        assert ax.get_xlabel() == "setting"
+        assert _tick_labels(ax, "x") == ["N=3*", "N=5", "N=8"]
+        assert len(_tick_labels(ax, "y")) >= 3
+    heights = [[p.get_height() for p in ax.patches] for ax in axes]
+    assert heights == [[1.0, 2.0, 0.5], [0.0, 3.0, 0.0]]  # a non-finite mean draws no bar ...
+    assert "n/a" in [t.get_text() for t in axes[1].texts]  # ... and says so
+    assert axes[0].get_legend().get_texts()[0].get_text() == "mean ± 1 std"
+    with pytest.raises(ValueError, match="no metrics"):
+        bar_chart_figure(["a"], {})
+
+
+def test_plot_topdown_writes_a_labelled_equal_aspect_png(tmp_path):
+    from matplotlib.collections import PatchCollection
+
+    from gym_uav_formation.plotting import plot_topdown, topdown_figure, uav_colours
+    from gym_uav_formation.sim.obstacles import CylinderField
+
+    field = CylinderField(np.array([[30.0, 5.0, 1.0, 3.0], [60.0, -8.0, 2.0, 3.0]]))
+    times = np.linspace(0.0, 20.0, 81)
+    positions = np.stack([np.column_stack([5 + 4 * times, np.full_like(times, i - 1.0), np.full_like(times, 1.5)])
+                          for i in range(3)], axis=1)
+    area = (0.0, -20.0, 100.0, 20.0)
+    img = cv2.imread(str(plot_topdown(tmp_path / "sub" / "top.png", field, times, positions, positions.mean(1),
+                                      area=area, title="three UAVs")))
+    assert img is not None and 1000 < img.shape[1] < 2500 and 400 < img.shape[0] < 1000
+    assert 0.02 < _ink(img) < 0.6
+    fig = topdown_figure(field, times, positions, positions.mean(1), area=area, title="three UAVs")
+    ax = fig.axes[0]
+    assert ax.get_title() == "three UAVs" and ax.get_xlabel() == "x [m]" and ax.get_ylabel() == "y [m]"
+    assert ax.get_aspect() == 1.0 and ax.get_xlim() == (0.0, 100.0) and ax.get_ylim() == (-20.0, 20.0)
+    assert len(_tick_labels(ax, "x")) >= 3 and len(_tick_labels(ax, "y")) >= 3
+    (circles,) = [c for c in ax.collections if isinstance(c, PatchCollection)]
+    assert len(circles.get_paths()) == 2
+    assert [tuple(ln.get_color()) for ln in ax.get_lines()[1:]] == uav_colours(3)
+    assert {"target path", "UAV 0", "UAV 2", "start", "end"} <= {t.get_text() for t in fig.legends[0].get_texts()}
+    with pytest.raises(ValueError, match="positions must be"):
+        topdown_figure(field, times[:-1], positions)
 
 
 @pytest.mark.parametrize("name", DEFINITION_NAMES)

@@ -48,6 +48,57 @@ def test_first_epoch_ratios_are_one_with_voxels():
     venv.close()
 
 
+def test_masked_rollouts_and_updates_keep_ratio_one_and_never_pick_a_masked_primitive():
+    env_kw = {**EASY, "sensing": "analytic", "obstacles": "high", "num_uavs": 4, "max_steps": 24}
+    venv = make_formation_vec_env(1, seed=0, **env_kw)
+    model = MAPPO(venv, n_steps=24, batch_size=32, n_epochs=1, seed=0)
+    assert model.policy.masked
+    model.learn(96)
+    assert model.initial_ratio_deviation < 1e-5  # with the mask in the stored log-probs and in evaluate_actions
+    buf = model.rollout_buffer
+    mask = buf.observations["primitive_mask"].reshape(-1, 15) > 0.5
+    k = np.rint(buf.actions[..., 0].reshape(-1)).astype(int)
+    live = mask.any(axis=1)  # absorbing slots carry an all-zero mask
+    assert (~mask[live]).sum() > 0  # the field closes some primitives
+    assert mask[live, k[live]].all()
+    # the deployed controller applies the same mask, computed from the observation when the entry is absent
+    env = FormationTrackingEnv(**env_kw)
+    obs, _ = env.reset(seed=101)
+    ctrl = PolicyController(model.policy)
+    ctrl.reset({"env": env})
+    with_key = ctrl.act(obs)
+    without = ctrl.act({a: {k: v for k, v in o.items() if k != "primitive_mask"} for a, o in obs.items()})
+    assert with_key.keys() == without.keys()
+    for a in obs:
+        assert with_key[a]["primitive"] == without[a]["primitive"] and obs[a]["primitive_mask"][with_key[a]["primitive"]] == 1
+    env.close()
+    venv.close()
+
+
+def test_critic_warmup_trains_the_critic_alone_and_actor_lr_scale_survives_a_reload(tmp_path):
+    venv = make_formation_vec_env(1, seed=0, **EASY)
+    model = MAPPO(venv, n_steps=16, batch_size=24, n_epochs=2, seed=0, critic_warmup=10_000, actor_lr_scale=0.1,
+                  learning_rate=1e-3)
+    groups = model.policy.optimizer.param_groups
+    critic = {id(p) for p in model.critic_parameters()}
+    assert [g["lr_scale"] for g in groups] == [1.0, 0.1] and {id(p) for p in groups[0]["params"]} == critic
+    before = {n: p.detach().clone() for n, p in model.policy.named_parameters()}
+    model.learn(96)
+    assert [g["lr"] for g in model.policy.optimizer.param_groups] == pytest.approx([1e-3, 1e-4])
+    changed = {n for n, p in model.policy.named_parameters() if not torch.equal(p, before[n])}
+    named = dict(model.policy.named_parameters())
+    assert changed and all(id(named[n]) in critic for n in changed)  # only the critic moved during the warm-up
+    assert all(p.requires_grad for p in model.policy.parameters())  # and the actor is trainable again after it
+    model.save(tmp_path / "m.zip")
+    loaded = MAPPO.load(tmp_path / "m.zip", env=venv, device="cpu")
+    assert [g["lr_scale"] for g in loaded.policy.optimizer.param_groups] == [1.0, 0.1]
+    loaded.critic_warmup = 0
+    loaded.learn(48, reset_num_timesteps=False)
+    critic_names = {n for n, p in named.items() if id(p) in critic}
+    assert any(not torch.equal(p, before[n]) for n, p in loaded.policy.named_parameters() if n not in critic_names)
+    venv.close()
+
+
 def test_save_load_predict_and_variable_n(tmp_path):
     venv = make_formation_vec_env(1, seed=0, **EASY)
     model = MAPPO(venv, seed=0, **SMALL)
@@ -110,12 +161,23 @@ def test_exported_actor_matches_eager(tmp_path):
     env = FormationTrackingEnv(**{**EASY, "sensing": "analytic", "obstacles": "high", "num_uavs": 5})
     obs, _ = env.reset(seed=3)
     agents = list(obs)
-    inputs = [torch.as_tensor(np.stack([obs[a][k] for a in agents])) for k in ("self", "voxels", "nodes", "edges", "mask")]
+    keys = ("self", "voxels", "nodes", "edges", "mask", "primitive_mask")
+    inputs = [torch.as_tensor(np.stack([obs[a][k] for a in agents])) for k in keys]
     with torch.no_grad():
         k_e, r_e = DeterministicActor(model.policy).eval()(*inputs)
         k_t, r_t = loaded(*inputs)
+        # a mask that forbids each row's unmasked choice: both must move to an allowed primitive
+        free = torch.ones(len(agents), 15)
+        k_free, _ = DeterministicActor(model.policy).eval()(*inputs[:-1], free)
+        forbid = free.clone()
+        forbid[torch.arange(len(agents)), k_free] = 0
+        k_fe, r_fe = DeterministicActor(model.policy).eval()(*inputs[:-1], forbid)
+        k_ft, r_ft = loaded(*inputs[:-1], forbid)
     torch.testing.assert_close(k_t, k_e)
     torch.testing.assert_close(r_t, r_e, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(k_ft, k_fe)
+    torch.testing.assert_close(r_ft, r_fe, rtol=1e-5, atol=1e-6)
+    assert bool((k_fe != k_free).all()) and bool(forbid[torch.arange(len(agents)), k_fe].all())
     # and it is the controller's deterministic action
     acts = PolicyController(model.policy).act(obs)
     assert [acts[a]["primitive"] for a in agents] == k_e.tolist()
@@ -132,7 +194,7 @@ def test_load_pretrained_names_the_missing_file(monkeypatch, tmp_path):
 
 
 def test_shipped_policy_runs_the_demo(tmp_path):
-    from gym_uav_formation.policy_demo import pretrained_available, run_policy_demo
+    from policies.demo import pretrained_available, run_policy_demo
 
     assert pretrained_available()
     metrics = run_policy_demo(out=str(tmp_path), max_steps=3, verbose=False)
@@ -149,7 +211,7 @@ def test_shielded_policy_picks_its_most_likely_safe_primitive():
     venv = make_formation_vec_env(1, seed=0, **env_kw)
     model = MAPPO(venv, seed=0, n_steps=16, batch_size=24)
     venv.close()
-    ctrl = PolicyController(model.policy, shield=True)
+    ctrl = PolicyController(model.policy, shield=True, primitive_mask=False)  # the shield alone
     env = FormationTrackingEnv(**env_kw)
     obs, _ = env.reset(seed=3)
     checked = 0

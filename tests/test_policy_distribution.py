@@ -228,3 +228,56 @@ def test_ppo_rollout_buffer_log_probs_match_evaluate_actions() -> None:
         _, lp, ent = model.policy.evaluate_actions(obs, acts)
     torch.testing.assert_close(lp, torch.as_tensor(buf.log_probs.reshape(-1)), atol=1e-5, rtol=1e-5)
     assert torch.isfinite(ent).all()
+
+
+# ---------------------------------------------------------------- primitive mask
+def _masked(batch: int = 64, seed: int = 1):
+    dist, modules, latent = build(batch=batch, seed=seed)
+    g = torch.Generator().manual_seed(seed)
+    mask = (torch.rand(batch, K, generator=g) < 0.4).to(torch.int8)
+    mask[0] = 0  # an absorbing slot's all-zero mask: unmasked
+    mask[1] = 0
+    mask[1, 3] = 1  # only one primitive allowed
+    raw_logits = modules[0](latent)
+    dist.proba_distribution(raw_logits, latent, primitive_mask=mask)
+    return dist, modules, latent, mask, raw_logits
+
+
+def test_masked_log_prob_and_entropy_match_a_direct_computation() -> None:
+    dist, modules, latent, mask, raw = _masked()
+    allowed = mask.bool() | ~mask.bool().any(dim=1, keepdim=True)
+    # the categorical over the allowed primitives only, from the raw logits, by hand
+    p = torch.where(allowed, raw.exp(), torch.zeros_like(raw))
+    p = p / p.sum(dim=1, keepdim=True)
+    h_direct = -(torch.where(allowed, p * p.log(), torch.zeros_like(p))).sum(dim=1)
+    h_d, _ = dist.entropy_parts()
+    torch.testing.assert_close(h_d, h_direct, rtol=1e-5, atol=1e-6)
+    assert float(h_d[1]) == pytest.approx(0.0, abs=1e-6)  # one allowed primitive: no choice
+    torch.testing.assert_close(h_d[0], Categorical(logits=raw[0]).entropy())  # all-zero row: unmasked
+    k = torch.stack([torch.multinomial(allowed[i].float(), 1)[0] for i in range(len(mask))])
+    u = torch.randn(len(mask), R).clamp(-1, 1)
+    actions = torch.cat([k.float()[:, None], u], dim=1)
+    lp = dist.log_prob(actions)
+    lp_p = Normal(dist.refine_mean(k), dist.log_std.exp()).log_prob(u).sum(dim=1)
+    torch.testing.assert_close(lp, p[torch.arange(len(k)), k].log() + lp_p, rtol=1e-5, atol=1e-5)
+
+
+def test_a_masked_primitive_is_never_sampled_nor_the_mode() -> None:
+    dist, _, _, mask, _ = _masked(batch=16, seed=2)
+    allowed = mask.bool() | ~mask.bool().any(dim=1, keepdim=True)
+    torch.manual_seed(0)
+    for _ in range(300):
+        k = dist.sample()[:, 0].long()
+        assert bool(allowed[torch.arange(len(k)), k].all())
+    k = dist.mode()[:, 0].long()
+    assert bool(allowed[torch.arange(len(k)), k].all())
+    assert int(dist.mode()[1, 0]) == 3
+
+
+def test_masked_gradients_are_finite() -> None:
+    dist, modules, latent, mask, _ = _masked(batch=8, seed=3)
+    actions = dist.sample()
+    (dist.log_prob(actions).sum() + dist.entropy().sum()).backward()
+    for m in modules[:3]:
+        for prm in m.parameters():
+            assert prm.grad is not None and torch.isfinite(prm.grad).all()

@@ -11,6 +11,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from gym_uav_formation.action_mask import MaskConfig, primitive_mask as compute_primitive_mask
 from gym_uav_formation.distance import signed_distance
 from gym_uav_formation.estimation import TargetEstimator
 from gym_uav_formation.formation import FormationSchedule, conflict_intensity, formation_error_and_gradient, formation_error_percent
@@ -75,7 +76,13 @@ class FormationTrackingEnv(ParallelEnv):
     - ``nodes`` (max_agents, 10): row 0 is the agent itself, then the other live UAVs in index
       order, each ``f_j = [p_ij, v_j, grad f_j, kappa_j]``; padded with zeros;
     - ``edges`` (max_agents,): the distances ``||p_j - p_i||`` (m) of those rows;
-    - ``mask`` (max_agents,): 1 for a real row, 0 for padding.
+    - ``mask`` (max_agents,): 1 for a real row, 0 for padding;
+    - ``primitive_mask`` (15,) int8 (with ``primitive_mask=True``, the default): 1 for the primitives
+      whose nominal segment stays clear of the voxel map and the other UAVs over the next second,
+      computed from the entries above alone (:mod:`gym_uav_formation.action_mask`); never all zero.
+      It covers the ``primitive`` part of the action only, so it is not named ``action_mask``:
+      PettingZoo's checkers pass an ``action_mask`` entry to ``action_space.sample(mask)``, which for
+      this ``Dict`` action space expects one mask per part.
 
     ``state()`` (``state_space``) is the global state for centralized critics: per slot
     ``[p_j - p_target, v_j, grad f_j, kappa_j, alive]`` in the world frame (max_agents x 11), then
@@ -145,6 +152,8 @@ class FormationTrackingEnv(ParallelEnv):
         collision_penalty: float = 10.0,
         crash_penalty: float = 50.0,
         collision_terminates: bool = False,
+        primitive_mask: bool = True,
+        mask_config: MaskConfig = MaskConfig(),
         start_jitter: float = 0.2,
         min_altitude: float = 0.1,
         max_altitude: float = 8.0,
@@ -189,6 +198,8 @@ class FormationTrackingEnv(ParallelEnv):
             collision_penalty: per-step penalty of a UAV in contact with an obstacle or UAV.
             crash_penalty: a terminated UAV pays this for every decision left in the episode.
             collision_terminates: whether such a contact terminates that UAV.
+            primitive_mask: add the ``primitive_mask`` observation entry (see Observation Space).
+            mask_config: the mask's look-ahead and margins (:class:`~gym_uav_formation.action_mask.MaskConfig`).
             start_jitter: uniform start offset around each slot (m).
             min_altitude, max_altitude, bounds_margin: termination limits (m).
             render_mode: ``"rgb_array"`` (uint8 (H, W, 3)) or ``"human"`` (PyBullet GUI; needs a display).
@@ -251,6 +262,9 @@ class FormationTrackingEnv(ParallelEnv):
         self.collision_penalty, self.collision_terminates = float(collision_penalty), bool(collision_terminates)
         self.crash_penalty = float(crash_penalty)
         self.start_jitter = float(start_jitter)
+        if not isinstance(mask_config, MaskConfig):
+            raise TypeError(f"mask_config must be a MaskConfig, got {type(mask_config).__name__}")
+        self.use_primitive_mask, self.mask_config = bool(primitive_mask), mask_config
         self.min_altitude, self.max_altitude, self.bounds_margin = float(min_altitude), float(max_altitude), float(bounds_margin)
         self.library = PrimitiveLibrary()
         self.segment_timing = segment_timing
@@ -262,6 +276,7 @@ class FormationTrackingEnv(ParallelEnv):
         if sensing is not None:
             self.sensor = VoxelSensor(SensorConfig(**{**sensor_cfg.__dict__, "backend": sensing}))
         self._voxel_shape = sensor_cfg.image_shape
+        self._sensor_config = sensor_cfg
 
         # keep the start area free for the whole formation around the target's start
         extent = max(float(np.linalg.norm(t[:, :2], axis=1).max()) for t in self.schedule.templates)
@@ -301,6 +316,7 @@ class FormationTrackingEnv(ParallelEnv):
             "nodes": spaces.Box(-np.inf, np.inf, (self.max_agents, NODE_DIM), np.float32),
             "edges": spaces.Box(0.0, np.inf, (self.max_agents,), np.float32),
             "mask": spaces.Box(0.0, 1.0, (self.max_agents,), np.float32),
+            **({"primitive_mask": spaces.Box(0, 1, (self.library.n_primitives,), np.int8)} if self.use_primitive_mask else {}),
         })
 
     @functools.lru_cache(maxsize=None)
@@ -559,6 +575,14 @@ class FormationTrackingEnv(ParallelEnv):
             mask = np.zeros(m, dtype=np.float32)
             mask[:k] = 1.0
             obs[agent] = {"self": own[i].copy(), "voxels": voxels[i], "nodes": nodes, "edges": edges, "mask": mask}
+        if self.use_primitive_mask and obs:
+            rows = [obs[a] for a in agents]
+            masks = compute_primitive_mask(np.stack([o["self"][:3] for o in rows]), np.stack([o["voxels"] for o in rows]),
+                                           np.stack([o["nodes"] for o in rows]), np.stack([o["mask"] for o in rows]),
+                                           config=self.mask_config, sensor=self._sensor_config, params=self.world.params,
+                                           **self.planner_kwargs)
+            for o, m_row in zip(rows, masks):
+                o["primitive_mask"] = m_row
         return obs
 
     def state(self) -> np.ndarray:

@@ -233,7 +233,8 @@ def _cmd_cross_scale(args, parser) -> int:
                         title="Table III: cross-scale generalization")
     metrics = {TABLE_I_COLUMNS[k]: ([r[k]["mean"] for r in rows], [r[k]["std"] for r in rows]) for k in TABLE_I_COLUMNS}
     files["figure"] = bar_chart(out / "cross_scale.png", [f"N={r['name']}".replace(" (train)", "*") for r in rows],
-                                metrics, title=f"{args.controller} trained on N={args.train_n} (*), {len(seeds)} seeds")
+                                metrics, title=f"{args.controller} trained on N={args.train_n} (*), {len(seeds)} seeds",
+                                xlabel="swarm size")
     files["episodes"] = _episodes_json(out / "table_iii_episodes.json", results)
     _report(files)
     return 0
@@ -329,17 +330,18 @@ def add_render(sub) -> None:
 
 # ---------------------------------------------------------------------- list-controllers
 def _cmd_list(args, parser) -> int:
-    from gym_uav_formation.controllers import BUILTIN, available_controllers, resolve_spec
+    from gym_uav_formation.controllers import checkpoint_resolvers, controller_sources, resolve_spec
 
-    for name, source in available_controllers().items():
+    for name, (origin, target) in controller_sources().items():
         try:
             resolve_spec(name)
             status = "ok"
         except (ValueError, ImportError) as exc:
             status = f"unavailable ({exc})"
-        kind = "built-in" if name in BUILTIN else "entry point"
-        print(f"{name:16s} {kind:12s} {source}  [{status}]")
-    print("also: any module:attr (class, factory or instance) or a MAPPO .zip checkpoint")
+        print(f"{name:16s} {origin:34s} {target}  [{status}]")
+    for name, (origin, target) in checkpoint_resolvers().items():
+        print(f"{name:16s} {origin:34s} {target}  [checkpoint resolver]")
+    print("also: any module:attr (class, factory or instance), or a checkpoint that a resolver reads")
     return 0
 
 

@@ -184,5 +184,6 @@ def run_formation_defs(configs: Sequence[EvalConfig], out: Optional[str | Path] 
         metrics = {FORMATION_DEFS_COLUMNS[k]: ([r[k]["mean"] for r in rows], [r[k]["std"] for r in rows])
                    for k in ("total_path_length_m", "formation_error_pct")}
         files["figure"] = bar_chart(out / "formation_defs.png", [r["name"] for r in rows], metrics,
-                                    title=f"formation definitions, {configs[0].scenario}, {len(configs[0].seeds)} seeds")
+                                    title=f"formation definitions, {configs[0].scenario}, {len(configs[0].seeds)} seeds",
+                                    xlabel="formation definition")
     return {"rows": rows, "results": results, "files": files}
