@@ -60,6 +60,7 @@ class Config:
     init: str = ""  # start from this checkpoint's weights (its architecture; the optimizer starts fresh)
     critic_warmup: int = 0  # agent-steps at the start during which only the critic learns
     actor_lr_scale: float = 1.0  # the actor and shared encoders learn at this times the learning rate
+    critic_detach: bool = False  # the value loss does not train the shared observation encoders (a new run or --init)
     # with --init: sharpen the imitated policy for sampling; its deterministic actions stay the same.
     # Sampled as cloned, it loses most of its UAVs (its categorical spreads over the expert's
     # neighbours, its refinement std is 0.18), so PPO would first learn from crashes it never makes
@@ -204,9 +205,10 @@ def main(cfg: Config) -> Path:
         # (actor_lr_scale shapes the optimizer's parameter groups, so it stays the checkpoint's)
         model = MAPPO.load(resume, env=env, device="cpu", **{k: v for k, v in hyper.items() if k != "actor_lr_scale"})
     elif cfg.init:
-        model = warm_start(cfg.init, env, hyper, cfg.init_logit_scale, cfg.init_log_std or None)
+        model = warm_start(cfg.init, env, hyper, cfg.init_logit_scale, cfg.init_log_std or None,
+                           {"critic_detach": True} if cfg.critic_detach else None)
     else:
-        policy_kwargs = dict(features_extractor_kwargs=dict(voxel_preset=cfg.voxel_preset))
+        policy_kwargs = dict(features_extractor_kwargs=dict(voxel_preset=cfg.voxel_preset), critic_detach=cfg.critic_detach)
         model = MAPPO(env, device="cpu", verbose=1, policy_kwargs=policy_kwargs, **hyper)
     csv_name = "progress.csv" if start == 0 else f"progress-{start:08d}.csv"
     formats = [make_output_format("stdout", str(out)), CSVOutputFormat(str(out / csv_name))]
@@ -228,10 +230,11 @@ def main(cfg: Config) -> Path:
     return out / "final.zip"
 
 
-def warm_start(init: str, env, hyper: dict, logit_scale: float = 1.0, log_std: Optional[float] = None) -> MAPPO:
+def warm_start(init: str, env, hyper: dict, logit_scale: float = 1.0, log_std: Optional[float] = None,
+               policy_overrides: Optional[dict] = None) -> MAPPO:
     """A new model on ``env`` with the architecture and weights of checkpoint ``init`` (:meth:`MAPPO.from_weights`),
     its primitive logits scaled by ``logit_scale`` and its refinement log-std set to ``log_std`` (see Config)."""
-    model = MAPPO.from_weights(init, env, verbose=1, **hyper)
+    model = MAPPO.from_weights(init, env, policy_overrides, verbose=1, **hyper)
     with torch.no_grad():
         model.policy.action_net.weight.mul_(logit_scale)
         model.policy.action_net.bias.mul_(logit_scale)

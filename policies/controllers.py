@@ -42,10 +42,18 @@ class PolicyController:
     other UAVs, predicted at constant velocity): the most likely safe one (deterministic) or a
     sample of the policy's distribution restricted to them; the clearest when none is safe. The
     shield reads only the observation, so the controller stays decentralized.
+    ``torchscript=True`` (deterministic, unshielded only) runs the frozen TorchScript actor of
+    :func:`policies.export.export_torchscript` instead of the eager modules: the same actions,
+    traced on the first call.
     """
 
     def __init__(self, policy, deterministic: bool = True, shield: bool = False, shield_horizon: float = 1.0,
-                 shield_margin: float = 0.3, shield_neighbours: bool = True, primitive_mask: Optional[bool] = None) -> None:
+                 shield_margin: float = 0.3, shield_neighbours: bool = True, primitive_mask: Optional[bool] = None,
+                 torchscript: bool = False) -> None:
+        if torchscript and (shield or not deterministic):
+            raise ValueError("torchscript=True runs the deterministic actor: it needs deterministic=True and shield=False")
+        self.torchscript = bool(torchscript)
+        self._script = None
         self._shield_params = None
         self.primitive_mask = bool(getattr(policy, "masked", False)) if primitive_mask is None else bool(primitive_mask)
         if shield:
@@ -94,6 +102,8 @@ class PolicyController:
             return {}
         batch = {k: torch.as_tensor(np.stack([observations[a][k] for a in agents]), dtype=torch.float32) for k in self.keys}
         pol = self.policy
+        if self.torchscript:
+            return self._act_script(agents, batch, observations)
         features = pol.features_extractor.actor_features(batch)
         latent = pol.mlp_extractor.policy_net(features)
         dist = pol._get_action_dist_from_latent(latent, self._masks(observations, agents) if self.primitive_mask else None)
@@ -102,6 +112,17 @@ class PolicyController:
         else:
             flat = dist.get_actions(deterministic=self.deterministic).cpu().numpy()
         return _flat_to_dict(agents, flat, pol.action_dist.n_primitives)
+
+    def _act_script(self, agents: list[str], batch: dict[str, torch.Tensor], observations: dict) -> ActionDict:
+        from policies.export import DeterministicActor
+
+        n_prim = self.policy.action_dist.n_primitives
+        mask = self._masks(observations, agents).float() if self.primitive_mask else torch.ones(len(agents), n_prim)
+        inputs = tuple(batch[k] for k in self.keys) + (mask,)
+        if self._script is None:
+            self._script = torch.jit.freeze(torch.jit.trace(DeterministicActor(self.policy).eval(), inputs))
+        k, refine = self._script(*inputs)
+        return _flat_to_dict(agents, torch.cat([k.to(refine.dtype)[:, None], refine], dim=1).numpy(), n_prim)
 
     def _shielded(self, dist, batch: dict[str, torch.Tensor]) -> np.ndarray:
         from gym_uav_formation.shield import primitive_clearance, shield_choice

@@ -139,11 +139,18 @@ class GraphFeaturesExtractor(BaseFeaturesExtractor):
 
 
 class SplitMlpExtractor(nn.Module):
-    """SB3 mlp_extractor: the actor reads only the actor part of the features."""
+    """SB3 mlp_extractor: the actor reads only the actor part of the features.
 
-    def __init__(self, actor_dim: int, critic_dim: int, pi: list[int], vf: list[int]) -> None:
+    With ``detach_actor_features`` the critic reads the actor part through ``detach()``: the value
+    loss then trains only the critic's own modules, and the observation encoders learn from the
+    policy loss alone, as with official MAPPO's separate actor and critic networks.
+    """
+
+    def __init__(self, actor_dim: int, critic_dim: int, pi: list[int], vf: list[int],
+                 detach_actor_features: bool = False) -> None:
         super().__init__()
         self.actor_dim = actor_dim
+        self.detach_actor_features = bool(detach_actor_features)
         self.policy_net = _mlp([actor_dim] + pi)
         self.value_net = _mlp([actor_dim + critic_dim] + vf)
         self.latent_dim_pi = pi[-1] if pi else actor_dim
@@ -156,4 +163,6 @@ class SplitMlpExtractor(nn.Module):
         return self.policy_net(features[:, : self.actor_dim])
 
     def forward_critic(self, features: torch.Tensor) -> torch.Tensor:
+        if self.detach_actor_features:
+            features = torch.cat([features[:, : self.actor_dim].detach(), features[:, self.actor_dim:]], dim=1)
         return self.value_net(features)

@@ -75,17 +75,18 @@ class MAPPO(PPO):
                 transforms={"voxels": (fe.pool_voxels_numpy, fe.pooled_voxel_shape)})
 
     @classmethod
-    def from_weights(cls, path: str, env, **kwargs: Any) -> "MAPPO":
+    def from_weights(cls, path: str, env, policy_overrides: Optional[dict] = None, **kwargs: Any) -> "MAPPO":
         """A new model on ``env`` with the architecture (policy kwargs) and the policy weights of checkpoint ``path``.
 
         Unlike :meth:`load`, the observation space may differ in entries the networks do not read
         (``primitive_mask``, added after the imitation checkpoint was trained), and the optimizer,
-        the step count and the hyperparameters (``kwargs``) start fresh.
+        the step count and the hyperparameters (``kwargs``) start fresh. ``policy_overrides`` update
+        the checkpoint's policy kwargs with keywords that add no parameters (``critic_detach``).
         """
         from stable_baselines3.common.save_util import load_from_zip_file
 
         data, params, _ = load_from_zip_file(path, device="cpu")
-        model = cls(env, device="cpu", policy_kwargs=data["policy_kwargs"], **kwargs)
+        model = cls(env, device="cpu", policy_kwargs={**data["policy_kwargs"], **(policy_overrides or {})}, **kwargs)
         model.policy.load_state_dict(params["policy"], strict=True)
         return model
 

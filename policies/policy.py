@@ -24,12 +24,16 @@ class GraphMAPPOPolicy(ActorCriticPolicy):
     ``use_primitive_mask`` (default True: when the observation space has the env's ``primitive_mask``
     entry, the primitive categorical is masked with it in rollouts, log-probabilities and entropy;
     see :mod:`policies.distribution`). Checkpoints from spaces without the entry stay unmasked.
+    ``critic_detach`` (default False): the value loss does not reach the shared observation
+    encoders (:class:`policies.features.SplitMlpExtractor`), so fitting the critic cannot move the
+    actor; for fine-tuning a warm start.
     """
 
     def __init__(self, observation_space, action_space, lr_schedule, *, pi: Optional[list[int]] = None,
                  vf: Optional[list[int]] = None, log_std_init: float = -0.5, entropy_weights: tuple[float, float] = (1.0, 0.1),
-                 value_norm: bool = True, use_primitive_mask: bool = True, features_extractor_kwargs: Optional[dict] = None,
-                 **kwargs: Any) -> None:
+                 value_norm: bool = True, use_primitive_mask: bool = True, critic_detach: bool = False,
+                 features_extractor_kwargs: Optional[dict] = None, **kwargs: Any) -> None:
+        self._critic_detach = bool(critic_detach)
         self._pi, self._vf = pi or [128], vf or [128]
         self._use_primitive_mask = bool(use_primitive_mask)
         self.masked = self._use_primitive_mask and MASK_KEY in getattr(observation_space, "spaces", {})
@@ -42,7 +46,8 @@ class GraphMAPPOPolicy(ActorCriticPolicy):
 
     def _build_mlp_extractor(self) -> None:
         fe = self.features_extractor
-        self.mlp_extractor = SplitMlpExtractor(fe.actor_dim, fe.critic_dim, self._pi, self._vf)
+        self.mlp_extractor = SplitMlpExtractor(fe.actor_dim, fe.critic_dim, self._pi, self._vf,
+                                               detach_actor_features=self._critic_detach)
 
     def _build(self, lr_schedule) -> None:
         self._build_mlp_extractor()
@@ -95,7 +100,8 @@ class GraphMAPPOPolicy(ActorCriticPolicy):
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data.update(pi=self._pi, vf=self._vf, log_std_init=self._log_std_init, entropy_weights=self._entropy_weights,
-                    value_norm=self.use_value_norm, use_primitive_mask=self._use_primitive_mask)
+                    value_norm=self.use_value_norm, use_primitive_mask=self._use_primitive_mask,
+                    critic_detach=self._critic_detach)
         for key in ("features_extractor_class", "share_features_extractor", "use_sde", "squash_output", "full_std",
                     "use_expln", "sde_net_arch", "log_std_init_"):
             data.pop(key, None)

@@ -99,6 +99,20 @@ def test_critic_warmup_trains_the_critic_alone_and_actor_lr_scale_survives_a_rel
     venv.close()
 
 
+def test_critic_detach_keeps_the_value_loss_out_of_the_observation_encoders():
+    venv = make_formation_vec_env(1, seed=0, **EASY)
+    obs = venv.reset()
+    for detach in (False, True):
+        model = MAPPO(venv, n_steps=16, batch_size=24, seed=0, policy_kwargs={"critic_detach": detach})
+        batch, _ = model.policy.obs_to_tensor(obs)
+        model.policy.predict_values(batch).sum().backward()
+        fe_grads = [p.grad for p in model.policy.features_extractor.self_net.parameters()]
+        reached = any(g is not None and bool(g.abs().sum() > 0) for g in fe_grads)
+        assert reached is (not detach)
+        assert all(p.grad is not None for p in model.policy.value_net.parameters())
+    venv.close()
+
+
 def test_save_load_predict_and_variable_n(tmp_path):
     venv = make_formation_vec_env(1, seed=0, **EASY)
     model = MAPPO(venv, seed=0, **SMALL)
@@ -178,8 +192,16 @@ def test_exported_actor_matches_eager(tmp_path):
     torch.testing.assert_close(k_ft, k_fe)
     torch.testing.assert_close(r_ft, r_fe, rtol=1e-5, atol=1e-6)
     assert bool((k_fe != k_free).all()) and bool(forbid[torch.arange(len(agents)), k_fe].all())
-    # and it is the controller's deterministic action
+    # and it is the controller's deterministic action, eager or through its own traced actor
     acts = PolicyController(model.policy).act(obs)
+    scripted = PolicyController(model.policy, torchscript=True)
+    for frame in (obs, {a: obs[a] for a in agents[:3]}):  # traced on 5 agents, then run on 3
+        got, want = scripted.act(frame), PolicyController(model.policy).act(frame)
+        assert [got[a]["primitive"] for a in frame] == [want[a]["primitive"] for a in frame]
+        np.testing.assert_allclose(np.stack([got[a]["refine"] for a in frame]), np.stack([want[a]["refine"] for a in frame]),
+                                   atol=1e-5)
+    with pytest.raises(ValueError, match="deterministic"):
+        PolicyController(model.policy, torchscript=True, shield=True)
     assert [acts[a]["primitive"] for a in agents] == k_e.tolist()
     np.testing.assert_allclose(np.stack([acts[a]["refine"] for a in agents]), np.clip(r_e.numpy(), -1, 1), rtol=1e-5, atol=1e-6)
     env.close()
