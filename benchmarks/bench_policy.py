@@ -97,7 +97,7 @@ def main() -> None:
     params = sum(p.numel() for p in model.policy.parameters())
     actor_params = sum(p.numel() for p in actor.parameters())
     train = []
-    for dynamics in ("kinematic", "pybullet"):
+    for dynamics in ("kinematic", "pybullet") if args.train_steps > 0 else ():  # --train-steps 0 skips this part
         venv = make_formation_vec_env(2, subprocess=True, seed=0, scenario="paper-medium", num_uavs=6, dynamics=dynamics)
         m = MAPPO(venv, n_steps=128, batch_size=512, n_epochs=4, seed=0, device="cpu")
         t0 = time.perf_counter()
