@@ -49,7 +49,8 @@ from typing import Any, Optional, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Controller", "BUILTIN", "ENTRY_POINT_GROUP", "CHECKPOINT_GROUP", "available_controllers", "controller_sources",
+__all__ = ["Controller", "BUILTIN", "ENTRY_POINT_GROUP", "CHECKPOINT_GROUP", "available_controllers", "checkpoint_resolvers",
+           "controller_sources",
            "resolve_spec", "make_controller", "checked_act", "controller_name"]
 
 ENTRY_POINT_GROUP = "gym_uav_formation.controllers"
