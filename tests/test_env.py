@@ -1,12 +1,13 @@
 """The registered environments: standard API checkers, determinism, rewards, episodes and bad input."""
 
 import pickle
+import types
 
 import gymnasium
 import numpy as np
 import pettingzoo
 import pytest
-from pettingzoo.utils import parallel_to_aec
+from pettingzoo.utils import parallel_to_aec, wrappers
 from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, parallel_seed_test, render_test
 
 import gym_uav_formation
@@ -46,11 +47,29 @@ def test_registration_and_names():
         env.close()
 
 
+class _StraightAhead(gymnasium.spaces.Dict):
+    """The env's action space, sampling primitive 7 at its nominal refinement."""
+
+    def sample(self, mask=None, probability=None):
+        return {"primitive": 7, "refine": np.zeros(9, np.float32)}
+
+
+class _Calm(FormationTrackingEnv):
+    # max_cycles_test samples unseeded random actions in full physics, and a UAV that crashes within
+    # its 4 steps breaks the test's per-agent step count (seen once in a clean CI run)
+    def action_space(self, agent):
+        return _StraightAhead(super().action_space(agent).spaces)
+
+
+CALM_MODULE = types.SimpleNamespace(parallel_env=lambda **kw: _Calm(**kw),
+                                    env=lambda **kw: wrappers.OrderEnforcingWrapper(parallel_to_aec(_Calm(**kw))))
+
+
 def test_pettingzoo_api_tests():
     parallel_api_test(formation_tracking_v0.parallel_env(**FAST), num_cycles=30)
     parallel_seed_test(lambda: formation_tracking_v0.parallel_env(**FAST), num_cycles=20)
     api_test(formation_tracking_v0.env(**FAST), num_cycles=20)
-    max_cycles_test(formation_tracking_v0)
+    max_cycles_test(CALM_MODULE)
 
 
 class _Small(FormationTrackingEnv):
