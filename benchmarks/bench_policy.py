@@ -51,7 +51,7 @@ def live_observations(checkpoint: str, decisions: int = 40) -> list[dict]:
 
 
 def deployed_latency(checkpoint: str, repeats: int) -> dict:
-    from gym_uav_formation.action_mask import primitive_mask
+    from gym_uav_formation.action_mask import observations_mask
 
     frames = live_observations(checkpoint)
     out = {"checkpoint": checkpoint, "frames": len(frames)}
@@ -61,12 +61,8 @@ def deployed_latency(checkpoint: str, repeats: int) -> dict:
         times = [median_ms(lambda f=f: ctrl.act(f), repeats, warmup=2) for f in frames]
         out[f"{name}_act_ms_per_uav"] = float(np.median(times)) / 6
 
-    def mask_only(f: dict) -> None:
-        o = list(f.values())
-        primitive_mask(np.stack([x["self"][:3] for x in o]), np.stack([x["voxels"] for x in o]),
-                       np.stack([x["nodes"] for x in o]), np.stack([x["mask"] for x in o]))
-
-    out["mask_ms_per_uav"] = float(np.median([median_ms(lambda f=f: mask_only(f), repeats, warmup=2) for f in frames])) / 6
+    out["mask_ms_per_uav"] = float(np.median([median_ms(lambda f=f: observations_mask(list(f.values())), repeats, warmup=2)
+                                              for f in frames])) / 6
     print(f"deployed act() at N=6, mask inside: eager {out['eager_act_ms_per_uav']:.3f} ms/UAV, torchscript "
           f"{out['torchscript_act_ms_per_uav']:.3f} ms/UAV (mask alone {out['mask_ms_per_uav']:.3f}); goal <= 0.5", flush=True)
     return out

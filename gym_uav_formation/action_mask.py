@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import Mapping, Optional
+from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -42,8 +42,8 @@ from gym_uav_formation.sensing.config import SensorConfig
 from gym_uav_formation.shield import path_clearance
 from gym_uav_formation.sim.crazyflie import CrazyflieParams
 
-__all__ = ["MaskConfig", "nominal_paths", "nominal_refinements", "primitive_clearances", "primitive_mask",
-           "observation_mask"]
+__all__ = ["MaskConfig", "mask_from_clearance", "nominal_paths", "nominal_refinements", "primitive_clearances",
+           "primitive_mask", "observation_mask", "observations_mask"]
 
 PLANNER_SAMPLE_MARGIN = 0.01
 """The planner's default ``sample_margin``: its nominal duration uses limits shrunk by 1 %."""
@@ -198,14 +198,20 @@ def primitive_mask(velocity: np.ndarray, voxels: np.ndarray, nodes: Optional[np.
     return mask_from_clearance(primitive_clearances(velocity, voxels, nodes, node_mask, **kwargs))
 
 
-def observation_mask(observation: Mapping[str, np.ndarray], **kwargs) -> np.ndarray:
-    """The mask of one agent's observation dict (``self``, ``voxels``, ``nodes``, ``mask``): (P,) int8.
+def observations_mask(observations: Sequence[Mapping[str, np.ndarray]], **kwargs) -> np.ndarray:
+    """The masks of several agents' observation dicts (``self``, ``voxels``, ``nodes``, ``mask``), in one batch: (N, P) int8.
 
-    A pure function of that observation (and of the action semantics in ``kwargs``): no env is needed.
+    A pure function of those observations (and of the action semantics in ``kwargs``): no env is needed.
     """
-    for key in ("self", "voxels", "nodes", "mask"):
-        if key not in observation:
-            raise KeyError(f"the observation has no {key!r} entry; it needs self, voxels, nodes and mask")
-    own = np.asarray(observation["self"])
-    return primitive_mask(own[None, :3], np.asarray(observation["voxels"])[None], np.asarray(observation["nodes"])[None],
-                          np.asarray(observation["mask"])[None], **kwargs)[0]
+    for obs in observations:
+        for key in ("self", "voxels", "nodes", "mask"):
+            if key not in obs:
+                raise KeyError(f"the observation has no {key!r} entry; it needs self, voxels, nodes and mask")
+    return primitive_mask(np.stack([np.asarray(o["self"])[:3] for o in observations]),
+                          np.stack([o["voxels"] for o in observations]), np.stack([o["nodes"] for o in observations]),
+                          np.stack([o["mask"] for o in observations]), **kwargs)
+
+
+def observation_mask(observation: Mapping[str, np.ndarray], **kwargs) -> np.ndarray:
+    """The mask of one agent's observation dict: (P,) int8 (:func:`observations_mask` of one)."""
+    return observations_mask([observation], **kwargs)[0]

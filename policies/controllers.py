@@ -77,22 +77,15 @@ class PolicyController:
             from gym_uav_formation.shield import env_planning
 
             self._plan = env_planning(env_info)
-        env = (env_info or {}).get("env")
-        self._mask_kwargs = {}
-        if env is not None and hasattr(env, "planner_kwargs"):
-            self._mask_kwargs = {"library": env.library, "bounds": env.refinement_bounds, "timing": env.segment_timing,
-                                 "params": env.world.params, "config": getattr(env, "mask_config", None)}
-            self._mask_kwargs = {k: v for k, v in self._mask_kwargs.items() if v is not None}
+        self._mask_kwargs = dict(getattr((env_info or {}).get("env"), "mask_kwargs", {}))
 
     def _masks(self, observations: dict, agents: list[str]) -> torch.Tensor:
         if all("primitive_mask" in observations[a] for a in agents):
             rows = np.stack([observations[a]["primitive_mask"] for a in agents])
         else:
-            from gym_uav_formation.action_mask import primitive_mask
+            from gym_uav_formation.action_mask import observations_mask
 
-            obs = [observations[a] for a in agents]
-            rows = primitive_mask(np.stack([o["self"][:3] for o in obs]), np.stack([o["voxels"] for o in obs]),
-                                  np.stack([o["nodes"] for o in obs]), np.stack([o["mask"] for o in obs]), **self._mask_kwargs)
+            rows = observations_mask([observations[a] for a in agents], **self._mask_kwargs)
         return torch.as_tensor(rows)
 
     @torch.no_grad()

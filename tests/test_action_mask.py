@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gym_uav_formation.action_mask import (MaskConfig, mask_from_clearance, nominal_paths, nominal_refinements,
-                                           observation_mask, primitive_clearances, primitive_mask)
+                                           observation_mask, observations_mask, primitive_clearances, primitive_mask)
 from gym_uav_formation.planning import PrimitiveLibrary, RefinementBounds, plan_primitives, resolve_limits
 from gym_uav_formation.sensing import SensorConfig
 from gym_uav_formation.sim.crazyflie import load_crazyflie
@@ -142,6 +142,9 @@ def test_env_mask_matches_the_pure_function_and_can_be_turned_off():
     for o in obs.values():
         assert o["primitive_mask"].dtype == np.int8 and env.observation_space("uav_0")["primitive_mask"].contains(o["primitive_mask"])
         np.testing.assert_array_equal(o["primitive_mask"], observation_mask(o, params=env.world.params, **env.planner_kwargs))
+    # and the env's own keywords reproduce it for all agents at once
+    np.testing.assert_array_equal(np.stack([o["primitive_mask"] for o in obs.values()]),
+                                  observations_mask(list(obs.values()), **env.mask_kwargs))
     env.close()
     off = FormationTrackingEnv("paper-low", num_uavs=2, dynamics="kinematic", max_steps=2, primitive_mask=False)
     obs, _ = off.reset(seed=0)

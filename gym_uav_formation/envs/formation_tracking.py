@@ -484,6 +484,11 @@ class FormationTrackingEnv(ParallelEnv):
         """Keywords of :func:`~gym_uav_formation.planning.plan_primitives` that reproduce this env's planning."""
         return {"library": self.library, "bounds": self.refinement_bounds, "timing": self.segment_timing}
 
+    @property
+    def mask_kwargs(self) -> dict:
+        """Keywords of :func:`~gym_uav_formation.action_mask.primitive_mask` that reproduce this env's ``primitive_mask``."""
+        return {"config": self.mask_config, "sensor": self._sensor_config, "params": self.world.params, **self.planner_kwargs}
+
     def headings(self) -> np.ndarray:
         """(N,) heading-frame yaw of every UAV [rad]: the frame of its observation and action."""
         return self._headings(self.world.state)
@@ -576,13 +581,11 @@ class FormationTrackingEnv(ParallelEnv):
             mask[:k] = 1.0
             obs[agent] = {"self": own[i].copy(), "voxels": voxels[i], "nodes": nodes, "edges": edges, "mask": mask}
         if self.use_primitive_mask and obs:
-            rows = [obs[a] for a in agents]
-            masks = compute_primitive_mask(np.stack([o["self"][:3] for o in rows]), np.stack([o["voxels"] for o in rows]),
-                                           np.stack([o["nodes"] for o in rows]), np.stack([o["mask"] for o in rows]),
-                                           config=self.mask_config, sensor=self._sensor_config, params=self.world.params,
-                                           **self.planner_kwargs)
-            for o, m_row in zip(rows, masks):
-                o["primitive_mask"] = m_row
+            idx = [self.agent_index[a] for a in agents]
+            masks = compute_primitive_mask(own[idx, :3], voxels[idx], np.stack([obs[a]["nodes"] for a in agents]),
+                                           np.stack([obs[a]["mask"] for a in agents]), **self.mask_kwargs)
+            for a, m_row in zip(agents, masks):
+                obs[a]["primitive_mask"] = m_row
         return obs
 
     def state(self) -> np.ndarray:
