@@ -33,6 +33,7 @@ from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output
 from stable_baselines3.common.save_util import load_from_zip_file
 
 from gym_uav_formation.rewards import RewardConfig
+from policies.anchor import AnchorPhase
 from policies.mappo import MAPPO
 from policies.vec_env import make_formation_vec_env
 
@@ -66,6 +67,12 @@ class Config:
     # neighbours, its refinement std is 0.18), so PPO would first learn from crashes it never makes
     init_logit_scale: float = 1.0  # primitive logits x this (a colder categorical, the same argmax)
     init_log_std: float = 0.0  # refinement log-std set to this; 0 = keep the checkpoint's
+    # keep the actor near a teacher (policies.anchor): "init" = the --init policy as sharpened above, or a zip;
+    # after every PPO update, anchor_epochs passes of KL(teacher || actor) at anchor_learning_rate.
+    # Not stored in checkpoints: pass the same flags (and --init-logit-scale/--init-log-std) when resuming
+    anchor: str = ""
+    anchor_learning_rate: float = 1e-5
+    anchor_epochs: int = 1
     checkpoint_every: int = 50_000  # agent-steps
     torch_threads: int = 1
     tensorboard: str = ""  # also log to this TensorBoard directory (SB3's TensorBoard output)
@@ -200,6 +207,10 @@ def main(cfg: Config) -> Path:
                  ent_coef=cfg.ent_coef, clip_range=cfg.clip_range, target_kl=cfg.target_kl or None, seed=cfg.seed + start,
                  learner_threads=cfg.learner_threads or None, critic_warmup=cfg.critic_warmup,
                  actor_lr_scale=cfg.actor_lr_scale)
+    anchor_zip = cfg.init if cfg.anchor == "init" else cfg.anchor
+    if anchor_zip:
+        teacher = warm_start(anchor_zip, env, hyper, cfg.init_logit_scale, cfg.init_log_std or None).policy
+        hyper["anchor"] = AnchorPhase(teacher, cfg.anchor_learning_rate, cfg.anchor_epochs)
     if resume:  # the command line, not the checkpoint, sets the hyperparameters of the continued run;
         # the architecture (voxel preset included) is the checkpoint's
         # (actor_lr_scale shapes the optimizer's parameter groups, so it stays the checkpoint's)

@@ -9,6 +9,7 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import DictRolloutBuffer
 
+from policies.anchor import AnchorPhase
 from policies.policy import GraphMAPPOPolicy
 from policies.rollout_buffer import CompactDictRolloutBuffer
 
@@ -42,19 +43,27 @@ class MAPPO(PPO):
       modules at the learning rate and everything else (actor and shared encoders) at
       ``actor_lr_scale`` times it. For fine-tuning a sharp imitated policy, whose log-probabilities
       move fast, next to a critic that must catch up. With 1 there is one group, as SB3 builds it.
+    - ``anchor`` (default None): a :class:`policies.anchor.AnchorPhase` run after every PPO update
+      (not during the critic warm-up); it pulls the actor back towards its teacher (the warm start)
+      and logs ``train/anchor_kl`` (before) and ``train/anchor_kl_after``. It is not saved with
+      the model: a resumed run passes it again (``examples/train_mappo.py --anchor``).
     """
 
     def __init__(self, env, policy=GraphMAPPOPolicy, *, learner_threads: Optional[int] = None,
                  compact_buffer: bool = True, critic_warmup: int = 0, actor_lr_scale: float = 1.0,
-                 **kwargs: Any) -> None:
+                 anchor: Optional[AnchorPhase] = None, **kwargs: Any) -> None:
         if not (0.0 < actor_lr_scale <= 1e3):
             raise ValueError(f"actor_lr_scale must be > 0, got {actor_lr_scale!r}")
         self.actor_lr_scale = float(actor_lr_scale)
         self.learner_threads = learner_threads
         self.critic_warmup = int(critic_warmup)
         self.compact_buffer = compact_buffer
+        self.anchor = anchor
         super().__init__(policy, env, **{**PAPER_DEFAULTS, **kwargs})
         self.initial_ratio_deviation = float("nan")
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "anchor"]
 
     def _setup_model(self) -> None:
         super()._setup_model()
@@ -124,7 +133,15 @@ class MAPPO(PPO):
         warm = self.num_timesteps < self.critic_warmup
         self.logger.record("train/critic_warmup", int(warm))
         if not warm:
-            return self._ppo_train()
+            self._ppo_train()
+            if self.anchor is not None:
+                critic = {id(p) for p in self.critic_parameters()}
+                actor = [p for p in self.policy.parameters() if id(p) not in critic]
+                before_kl, after_kl = self.anchor.run(self.policy, self.rollout_buffer, self.batch_size, actor,
+                                                      self.max_grad_norm)
+                self.logger.record("train/anchor_kl", before_kl)
+                self.logger.record("train/anchor_kl_after", after_kl)
+            return None
         critic = {id(p) for p in self.critic_parameters()}
         frozen = [p for p in self.policy.parameters() if id(p) not in critic and p.requires_grad]
         for p in frozen:
