@@ -32,13 +32,17 @@ def hybrid_kl(t_logits: torch.Tensor, t_means: torch.Tensor, t_log_std: torch.Te
 
     :param t_logits: ``(B, K)`` teacher primitive logits; ``s_logits`` the student's.
     :param t_means: ``(B, K, D)`` teacher refinement means for every primitive; ``s_means`` the student's.
-    :param t_log_std: ``(D,)`` teacher refinement log-std; ``s_log_std`` the student's.
+    :param t_log_std: ``(D,)`` (or per row, ``(B, D)``) teacher refinement log-std; ``s_log_std`` the student's.
     :param primitive_mask: optional ``(B, K)``: both categoricals are masked with it (as in rollouts).
     """
     t_lp = torch.log_softmax(apply_primitive_mask(t_logits, primitive_mask), dim=-1)
     s_lp = torch.log_softmax(apply_primitive_mask(s_logits, primitive_mask), dim=-1)
     p_t = t_lp.exp()
     kl_d = (p_t * (t_lp - s_lp)).sum(-1)
+    if t_log_std.dim() > 1:
+        t_log_std = t_log_std[..., None, :]
+    if s_log_std.dim() > 1:
+        s_log_std = s_log_std[..., None, :]
     var_t, var_s = torch.exp(2 * t_log_std), torch.exp(2 * s_log_std)
     kl_g = (s_log_std - t_log_std + (var_t + (t_means - s_means) ** 2) / (2 * var_s) - 0.5).sum(-1)  # (B, K)
     return kl_d + (p_t * kl_g).sum(-1)
