@@ -1,0 +1,127 @@
+"""Train the graph MAPPO policy with Ray RLlib (PPO, new API stack) on FormationTracking-v0.
+
+    pip install -e ".[train,rllib]"        # in a venv of its own: ray 2.60 pins gymnasium 1.2.2
+    python examples/train_rllib.py --scenario paper-low --num-uavs 6 --iterations 100 --out runs/rllib
+    python examples/train_rllib.py --address auto ...      # on a running Ray cluster (docs/rllib.md)
+
+The same env (through RLlib's ParallelPettingZooEnv) and the same networks as the SB3 trainer
+(``policies.rllib``). Every run writes <out>/checkpoint (an ``Algorithm.save_to_path`` directory,
+replaced every ``--checkpoint-every`` iterations and at the end), <out>/progress.jsonl (one line per
+iteration) and TensorBoard event files in <out>/logs with every numeric entry of RLlib's result
+dict, flattened as Tune's TBX logger does (``tensorboard --logdir <out>/logs``). Without Tune,
+``Algorithm`` logs nothing itself in ray 2.60 (it has no ``logger_creator``).
+
+- ``--iterations`` is the run's total: ``--resume auto`` continues <out>/checkpoint up to it.
+- Evaluate the result like any controller: ``uav-formation eval --controller <out>/checkpoint``.
+- Keep training seeds away from the validation (100+) and test (0-9) seeds.
+"""
+from __future__ import annotations
+
+import json
+import math
+import numbers
+import shutil
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import ray
+from _config import config_parser
+from ray.rllib.utils.metrics import ENV_RUNNER_RESULTS, LEARNER_RESULTS
+from ray.tune.utils import flatten_dict
+from tensorboardX import SummaryWriter
+
+from policies.rllib.algorithm import MODULE_ID, ppo_config
+
+
+@dataclass
+class Config:
+    scenario: str = "paper-low"
+    num_uavs: int = 6
+    dynamics: str = "kinematic"
+    iterations: int = 100  # the run's total PPO iterations
+    num_env_runners: int = 1  # sampling actors (0 = sample in the learner's process)
+    rollout_fragment_length: int = 128  # env steps per runner per fragment
+    train_batch_size: int = 1536  # agent-steps per iteration (N = 6: 256 env steps)
+    minibatch_size: int = 256
+    num_epochs: int = 5
+    lr: float = 3e-4
+    entropy_coeff: float = 0.01
+    crash_penalty: float = 50.0
+    seed: int = 2000  # training seeds (validation is 100+, test 0-9)
+    out: str = "runs/rllib"
+    resume: str = ""  # "auto": continue <out>/checkpoint when it exists; or a checkpoint directory
+    address: str = ""  # an existing Ray cluster ("auto" or host:port); empty starts a local Ray
+    checkpoint_every: int = 10  # iterations
+
+
+def parse() -> Config:
+    return Config(**vars(config_parser(Config, __doc__.splitlines()[0]).parse_args()))
+
+
+def env_config(cfg: Config) -> dict:
+    """The keywords of FormationTrackingEnv that every env runner builds its env from."""
+    return dict(scenario=cfg.scenario, num_uavs=cfg.num_uavs, dynamics=cfg.dynamics, crash_penalty=cfg.crash_penalty)
+
+
+def save(algo, out: Path) -> Path:
+    """<out>/checkpoint, replaced whole (written beside it first, so a stop mid-save keeps the old one)."""
+    tmp, final = out / "checkpoint.tmp", out / "checkpoint"
+    shutil.rmtree(tmp, ignore_errors=True)
+    algo.save_to_path(str(tmp.resolve()))
+    shutil.rmtree(final, ignore_errors=True)
+    tmp.rename(final)
+    return final
+
+
+def summary(result: dict) -> dict:
+    """The numbers printed per iteration; the return is per UAV, as SB3's ``ep_rew_mean`` of the MAPPO trainer."""
+    runners, learner = result.get(ENV_RUNNER_RESULTS, {}), result.get(LEARNER_RESULTS, {}).get(MODULE_ID, {})
+    per_agent = runners.get("agent_episode_returns_mean", {})
+    return {"iteration": result["training_iteration"],
+            "agent_steps": int(sum(runners.get("num_agent_steps_sampled_lifetime", {}).values())),
+            "return_per_uav": float(sum(per_agent.values()) / len(per_agent)) if per_agent else float("nan"),
+            "episode_len_mean": float(runners.get("episode_len_mean", float("nan"))),
+            "policy_loss": float(learner.get("policy_loss", float("nan"))),
+            "vf_loss": float(learner.get("vf_loss", float("nan"))),
+            "entropy": float(learner.get("entropy", float("nan")))}
+
+
+def main(cfg: Config) -> Path:
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ray.init(address=cfg.address or None, include_dashboard=False, ignore_reinit_error=True)
+    algo_cfg = ppo_config(env_config(cfg), num_env_runners=cfg.num_env_runners,
+                          rollout_fragment_length=cfg.rollout_fragment_length, train_batch_size=cfg.train_batch_size,
+                          minibatch_size=cfg.minibatch_size, num_epochs=cfg.num_epochs, lr=cfg.lr,
+                          entropy_coeff=cfg.entropy_coeff, seed=cfg.seed)
+    algo = algo_cfg.build_algo()
+    resume = out / "checkpoint" if cfg.resume == "auto" else Path(cfg.resume) if cfg.resume else None
+    if resume is not None and resume.is_dir():
+        algo.restore_from_path(str(resume.resolve()))
+        print(f"resumed {resume} at iteration {algo.iteration}")
+    (out / f"config-{algo.iteration}.json").write_text(json.dumps(asdict(cfg), indent=1))
+    writer = SummaryWriter(str(out / "logs"))
+    t0 = time.time()
+    while algo.iteration < cfg.iterations:
+        result = algo.train()
+        row = {**summary(result), "elapsed_s": round(time.time() - t0, 1)}
+        print(json.dumps(row))
+        with (out / "progress.jsonl").open("a") as f:
+            f.write(json.dumps(row) + "\n")
+        for key, value in flatten_dict(result, delimiter="/").items():
+            if isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value):
+                writer.add_scalar(key, value, global_step=row["agent_steps"])
+        writer.flush()
+        if algo.iteration % cfg.checkpoint_every == 0:
+            save(algo, out)
+    final = save(algo, out)
+    print(f"wrote {final} (iteration {algo.iteration}); evaluate: uav-formation eval --controller {final}")
+    writer.close()
+    algo.stop()
+    ray.shutdown()
+    return final
+
+
+if __name__ == "__main__":
+    main(parse())
