@@ -6,7 +6,10 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 TORCH ?= torch==2.13.0
 
-.PHONY: install demo test bench table1 clean
+RLLIB_VENV ?= .venv-rllib
+RLLIB_STAMP := $(RLLIB_VENV)/.installed-stamp
+
+.PHONY: install demo test bench table1 clean rllib-install test-rllib
 
 $(STAMP): setup.cfg pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -24,6 +27,18 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_sim.py
+
+# Ray RLlib in a venv of its own: ray 2.60 pins gymnasium 1.2.2, the main suite runs on the newest
+$(RLLIB_STAMP): setup.cfg pyproject.toml
+	@test -x $(RLLIB_VENV)/bin/python || $(PYTHON) -m venv $(RLLIB_VENV)
+	@$(RLLIB_VENV)/bin/python -c "import torch" 2>/dev/null || $(RLLIB_VENV)/bin/python -m pip install "$(TORCH)"
+	$(RLLIB_VENV)/bin/python -m pip install -e ".[train,test,rllib]"
+	@touch $(RLLIB_STAMP)
+
+rllib-install: $(RLLIB_STAMP)
+
+test-rllib: $(RLLIB_STAMP)
+	$(RLLIB_VENV)/bin/python -m pytest -q tests/test_rllib.py
 
 # the README's Table I (about 6 min on 2 cores): every method, three densities, seeds 0-4, full physics
 table1: $(STAMP)

@@ -361,6 +361,7 @@ BENCHES: dict[str, tuple[str, list[str], list[str]]] = {
     "baselines": ("bench_baselines.py", ["--decisions", "3"], []),
     "shield": ("bench_shield.py", ["--repeats", "3"], []),
     "train": ("bench_train.py", ["--steps", "1536", "--dynamics", "kinematic", "--configs", "default,new"], []),
+    "rllib": ("bench_rllib.py", ["--quick"], []),
 }
 
 
@@ -383,6 +384,9 @@ def _cmd_bench(args, parser) -> int:
         script, quick, full = BENCHES[name]
         if name in ("policy", "train") and importlib.util.find_spec("torch") is None:
             report["results"][name] = {"skipped": "needs torch (the train extra)"}
+            continue
+        if name == "rllib" and importlib.util.find_spec("ray") is None:
+            report["results"][name] = {"skipped": "needs ray[rllib] (the rllib extra, in a venv of its own)"}
             continue
         cmd = [sys.executable, str(folder / script), *(quick if args.quick else full)]
         print(f"running {' '.join(cmd[1:])}", file=sys.stderr, flush=True)

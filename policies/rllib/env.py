@@ -12,6 +12,12 @@ ParallelPettingZooEnv`` (ray 2.60), see ``../shared/FACTS.md``:
   they follow the PettingZoo env after every reset and step.
 - Only the old-stack ``observation_space``/``action_space`` dicts were filled; the new stack reads
   ``observation_spaces``/``action_spaces``, filled here too.
+- Time limits: when every agent reports ``truncated``, ray 2.60's ``MultiAgentEpisode.add_env_step``
+  counts them all as done and sets the episode, and through it every agent, *terminated*
+  ("Case 2: some agents truncated, the others terminated"), so no value is ever bootstrapped at
+  the time limit. At the time limit this env reports ``truncateds == {"__all__": True}`` and False
+  per agent; RLlib then marks every agent truncated only (a test runs both through
+  ``MultiAgentEpisode``).
 
 Underneath, :class:`policies.rllib.inactive.InactiveAgentsWrapper` keeps crashed UAVs in the
 episode as inactive agents (RLlib would otherwise mark the whole episode terminated, and not
@@ -51,9 +57,11 @@ class FormationRLlibEnv(ParallelPettingZooEnv):
         return out
 
     def step(self, action_dict: dict):
-        out = super().step(action_dict)
+        obs, rewards, terminateds, truncateds, infos = super().step(action_dict)
         self.agents = list(self.par_env.agents)
-        return out
+        if truncateds["__all__"] and not terminateds["__all__"]:
+            truncateds = {**{a: False for a in truncateds}, "__all__": True}  # see the module docstring
+        return obs, rewards, terminateds, truncateds, infos
 
     def render(self) -> Any:
         return self.par_env.render()
