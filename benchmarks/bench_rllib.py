@@ -44,9 +44,9 @@ def measure_rllib(runners: int, iterations: int) -> dict:
         t0 = time.perf_counter()
         r = algo.train()
         wall = time.perf_counter() - t0
-        steps = sum(r["env_runners"].get("num_agent_steps_sampled", {}).values())
-        rows.append({"wall_s": wall, "agent_steps": steps, "sample_s": r["timers"]["env_runner_sampling_timer"],
-                     "learn_s": r["timers"]["learner_update_timer"]})
+        steps = int(sum(r["env_runners"].get("num_agent_steps_sampled", {}).values()))
+        rows.append({"wall_s": wall, "agent_steps": steps, "sample_s": float(r["timers"]["env_runner_sampling_timer"]),
+                     "learn_s": float(r["timers"]["learner_update_timer"])})
     algo.stop()
     mid = sorted(rows, key=lambda x: x["agent_steps"] / x["wall_s"])[len(rows) // 2]
     return {"config": f"rllib-{runners}", "env_runners": runners, "agent_steps_per_s": mid["agent_steps"] / mid["wall_s"],

@@ -1,7 +1,7 @@
 """Train the graph MAPPO policy with Ray RLlib (PPO, new API stack) on FormationTracking-v0.
 
     pip install -e ".[train,rllib]"        # in a venv of its own: ray 2.60 pins gymnasium 1.2.2
-    python examples/train_rllib.py --scenario paper-low --num-uavs 6 --iterations 100 --out runs/rllib
+    python examples/train_rllib.py --scenario paper-low --num-uavs 6 --iterations 130 --out runs/rllib
     python examples/train_rllib.py --address auto ...      # on a running Ray cluster (docs/rllib.md)
 
 The same env (through RLlib's ParallelPettingZooEnv) and the same networks as the SB3 trainer
@@ -39,8 +39,8 @@ class Config:
     scenario: str = "paper-low"
     num_uavs: int = 6
     dynamics: str = "kinematic"
-    iterations: int = 100  # the run's total PPO iterations
-    num_env_runners: int = 1  # sampling actors (0 = sample in the learner's process)
+    iterations: int = 130  # the run's total PPO iterations (130 x 1536 = 2 x 10^5 agent-steps)
+    num_env_runners: int = 2  # sampling actors (0 = sample in the learner's process); 2 is fastest on 2 cores
     rollout_fragment_length: int = 128  # env steps per runner per fragment
     train_batch_size: int = 1536  # agent-steps per iteration (N = 6: 256 env steps)
     minibatch_size: int = 256
