@@ -7,7 +7,7 @@
 The same env (through RLlib's ParallelPettingZooEnv) and the same networks as the SB3 trainer
 (``policies.rllib``). Every run writes <out>/checkpoint (an ``Algorithm.save_to_path`` directory,
 replaced every ``--checkpoint-every`` iterations and at the end), <out>/progress.jsonl (one line per
-iteration) and TensorBoard event files in <out>/logs with every numeric entry of RLlib's result
+iteration; drawn in <out>/training_curve.png) and TensorBoard event files in <out>/logs with every numeric entry of RLlib's result
 dict, flattened as Tune's TBX logger does (``tensorboard --logdir <out>/logs``). Without Tune,
 ``Algorithm`` logs nothing itself in ray 2.60 (it has no ``logger_creator``).
 
@@ -87,6 +87,29 @@ def summary(result: dict) -> dict:
             "entropy": float(learner.get("entropy", float("nan")))}
 
 
+def plot_curve(progress: Path, out_png: Path) -> None:
+    """Return per UAV and episode length against agent-steps, from <out>/progress.jsonl (every chunk)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.ticker
+
+    rows = [json.loads(line) for line in progress.read_text().splitlines() if line.strip()]
+    rows = [r for r in rows if math.isfinite(r["return_per_uav"])]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for ax, key, label in zip(axes, ("return_per_uav", "episode_len_mean"), ("mean episode return per UAV", "mean episode length (steps)")):
+        ax.plot([r["agent_steps"] for r in rows], [r[key] for r in rows], lw=1.5)
+        ax.set_xlabel("agent-steps")
+        ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v / 1e3:.0f}k"))
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    fig.suptitle("graph MAPPO on RLlib")
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)
+
+
 def main(cfg: Config) -> Path:
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -116,6 +139,7 @@ def main(cfg: Config) -> Path:
         if algo.iteration % cfg.checkpoint_every == 0:
             save(algo, out)
     final = save(algo, out)
+    plot_curve(out / "progress.jsonl", out / "training_curve.png")
     print(f"wrote {final} (iteration {algo.iteration}); evaluate: uav-formation eval --controller {final}")
     writer.close()
     algo.stop()

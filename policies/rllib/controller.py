@@ -42,7 +42,7 @@ def load_module(path: str | Path, module_id: str = MODULE_ID):
     except ImportError as e:
         raise ValueError(f"{str(path)!r} is an RLlib checkpoint: loading it needs the rllib extra "
                          "(pip install -e \".[rllib]\")") from e
-    return RLModule.from_checkpoint(module_dir(path, module_id))
+    return RLModule.from_checkpoint(str(module_dir(path, module_id).resolve()))  # pyarrow wants an absolute path
 
 
 def load_rllib_controller(path: str | Path, module_id: str = MODULE_ID, deterministic: bool = True,
