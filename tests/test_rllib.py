@@ -187,7 +187,7 @@ def test_sb3_and_rllib_networks_give_the_same_distribution_both_ways():
     env.close()
 
 
-def test_one_ppo_iteration_checkpoint_round_trip_and_eval_controller(local_ray, tmp_path):
+def test_one_ppo_iteration_checkpoint_round_trip_and_eval_controller(local_ray, tmp_path, monkeypatch):
     algo = ppo_config(TINY, num_env_runners=1, rollout_fragment_length=24, train_batch_size=144, minibatch_size=72,
                       num_epochs=2, seed=0).build_algo()
     before = {k: v.clone() for k, v in algo.get_module(MODULE_ID).policy.state_dict().items()}
@@ -208,8 +208,9 @@ def test_one_ppo_iteration_checkpoint_round_trip_and_eval_controller(local_ray, 
         b = restored.forward_inference(batch)[Columns.ACTION_DIST_INPUTS]
     torch.testing.assert_close(a, b)
     algo.stop()
-    # the checkpoint directory is a controller spec (resolved through the entry-point group)
-    controller = make_controller(path)
+    # the checkpoint directory is a controller spec (resolved through the entry-point group), relative too
+    monkeypatch.chdir(tmp_path)
+    controller = make_controller("ckpt")
     bare = FormationTrackingEnv(**TINY)
     o, _ = bare.reset(seed=5)
     act = controller.act({k: o[k] for k in bare.agents})
