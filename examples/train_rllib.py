@@ -31,7 +31,7 @@ from ray.rllib.utils.metrics import ENV_RUNNER_RESULTS, LEARNER_RESULTS
 from ray.tune.utils import flatten_dict
 from tensorboardX import SummaryWriter
 
-from policies.rllib.algorithm import MODULE_ID, ppo_config
+from policies.rllib.algorithm import MODULE_ID, ppo_config, restore
 
 
 @dataclass
@@ -121,7 +121,7 @@ def main(cfg: Config) -> Path:
     algo = algo_cfg.build_algo()
     resume = out / "checkpoint" if cfg.resume == "auto" else Path(cfg.resume) if cfg.resume else None
     if resume is not None and resume.is_dir():
-        algo.restore_from_path(str(resume.resolve()))
+        restore(algo, str(resume))  # the restore, and the weights pushed to the env runners
         print(f"resumed {resume} at iteration {algo.iteration}")
     (out / f"config-{algo.iteration}.json").write_text(json.dumps(asdict(cfg), indent=1))
     writer = SummaryWriter(str(out / "logs"))

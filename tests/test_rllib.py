@@ -20,7 +20,7 @@ from ray.rllib.utils.pre_checks.env import check_multiagent_environments  # noqa
 from gym_uav_formation.controllers import make_controller  # noqa: E402
 from gym_uav_formation.envs import FormationTrackingEnv  # noqa: E402
 from policies.mappo import MAPPO  # noqa: E402
-from policies.rllib.algorithm import MODULE_ID, ppo_config  # noqa: E402
+from policies.rllib.algorithm import MODULE_ID, ppo_config, restore  # noqa: E402
 from policies.rllib.controller import load_module  # noqa: E402
 from policies.rllib.env import FormationRLlibEnv, make_env  # noqa: E402
 from policies.rllib.inactive import InactiveAgentsWrapper  # noqa: E402
@@ -208,6 +208,14 @@ def test_one_ppo_iteration_checkpoint_round_trip_and_eval_controller(local_ray, 
         b = restored.forward_inference(batch)[Columns.ACTION_DIST_INPUTS]
     torch.testing.assert_close(a, b)
     algo.stop()
+    # a resumed algorithm samples with the restored weights on its remote env runner too
+    resumed = ppo_config(TINY, num_env_runners=1, rollout_fragment_length=24, train_batch_size=144, minibatch_size=72,
+                         num_epochs=2, seed=1).build_algo()
+    restore(resumed, path)
+    remote = resumed.env_runner_group.foreach_env_runner(
+        lambda runner: runner.module[MODULE_ID].policy.action_net.weight.detach().numpy().copy(), local_env_runner=False)
+    np.testing.assert_allclose(remote[0], module.policy.action_net.weight.detach().numpy())
+    resumed.stop()
     # the checkpoint directory is a controller spec (resolved through the entry-point group), relative too
     monkeypatch.chdir(tmp_path)
     controller = make_controller("ckpt")

@@ -30,7 +30,7 @@ from policies.rllib.env import ENV_ID, register
 from policies.rllib.learner import MAPPOTorchLearner
 from policies.rllib.module import GraphMAPPORLModule
 
-__all__ = ["MODULE_ID", "ppo_config", "module_spec"]
+__all__ = ["MODULE_ID", "ppo_config", "module_spec", "restore"]
 
 MODULE_ID = "shared_policy"
 
@@ -71,3 +71,18 @@ def ppo_config(env_config: dict, *, num_env_runners: int = 0, rollout_fragment_l
         .debugging(seed=seed)
     )
     return cfg
+
+
+def restore(algo, path: str) -> None:
+    """``algo.restore_from_path(path)``, then the restored weights pushed to the remote env runners.
+
+    Resuming the 2-runner run of ``train_rllib.py`` (2026-12-18) with ``restore_from_path`` alone,
+    the first iteration sampled like a fresh policy (episodes of 54 steps, -11k per UAV, against
+    180 steps and -2.5k with this sync); the explicit sync makes the runners' weights the learner's,
+    whatever the checkpoint's env-runner state holds. (A 1-runner test checkpoint restored right
+    without it, so the cause is not pinned down.)
+    """
+    from pathlib import Path
+
+    algo.restore_from_path(str(Path(path).resolve()))
+    algo.env_runner_group.sync_weights(from_worker_or_learner_group=algo.learner_group, inference_only=True)
