@@ -48,16 +48,20 @@ def eroded_depth(depth_channel: np.ndarray, config: SensorConfig, margin: float)
     """
     d = np.asarray(depth_channel, dtype=np.float32) * np.float32(config.depth)  # float32: the map's own precision
     r = int(np.ceil(max(margin, 0.0) / config.resolution - 1e-9))
-    if r > 0:  # separable min-filter with edge padding (the window's border is not an obstacle), in place
+    if r > 0:  # separable min-filter with edge padding (the window's border is not an obstacle)
         n, nz, ny = d.shape
-        p = np.pad(d, ((0, 0), (r, r), (0, 0)), mode="edge")
-        d = p[:, 0:nz].copy()
+        p = np.empty((n, nz + 2 * r, ny + 2 * r), dtype=np.float32)  # filled by hand: np.pad costs more than the filter
+        p[:, r:r + nz, r:r + ny] = d
+        p[:, :r, r:r + ny] = d[:, :1]
+        p[:, r + nz:, r:r + ny] = d[:, -1:]
+        p[:, :, :r] = p[:, :, r:r + 1]
+        p[:, :, r + ny:] = p[:, :, r + ny - 1:r + ny]
+        q = p[:, 0:nz].copy()
         for k in range(1, 2 * r + 1):
-            np.minimum(d, p[:, k:k + nz], out=d)
-        p = np.pad(d, ((0, 0), (0, 0), (r, r)), mode="edge")
-        d = p[:, :, 0:ny].copy()
+            np.minimum(q, p[:, k:k + nz], out=q)
+        d = q[:, :, 0:ny].copy()
         for k in range(1, 2 * r + 1):
-            np.minimum(d, p[:, :, k:k + ny], out=d)
+            np.minimum(d, q[:, :, k:k + ny], out=d)
     return d - margin
 
 

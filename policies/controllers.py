@@ -79,13 +79,14 @@ class PolicyController:
             self._plan = env_planning(env_info)
         self._mask_kwargs = dict(getattr((env_info or {}).get("env"), "mask_kwargs", {}))
 
-    def _masks(self, observations: dict, agents: list[str]) -> torch.Tensor:
+    def _masks(self, observations: dict, agents: list[str], batch: dict[str, torch.Tensor]) -> torch.Tensor:
         if all("primitive_mask" in observations[a] for a in agents):
             rows = np.stack([observations[a]["primitive_mask"] for a in agents])
-        else:
-            from gym_uav_formation.action_mask import observations_mask
+        else:  # from the arrays already stacked for the network: the same numbers as observations_mask
+            from gym_uav_formation.action_mask import primitive_mask
 
-            rows = observations_mask([observations[a] for a in agents], **self._mask_kwargs)
+            rows = primitive_mask(batch["self"][:, :3].numpy(), batch["voxels"].numpy(), batch["nodes"].numpy(),
+                                  batch["mask"].numpy(), **self._mask_kwargs)
         return torch.as_tensor(rows)
 
     @torch.no_grad()
@@ -99,7 +100,7 @@ class PolicyController:
             return self._act_script(agents, batch, observations)
         features = pol.features_extractor.actor_features(batch)
         latent = pol.mlp_extractor.policy_net(features)
-        dist = pol._get_action_dist_from_latent(latent, self._masks(observations, agents) if self.primitive_mask else None)
+        dist = pol._get_action_dist_from_latent(latent, self._masks(observations, agents, batch) if self.primitive_mask else None)
         if self.shield:
             flat = self._shielded(dist, batch)
         else:
@@ -110,7 +111,7 @@ class PolicyController:
         from policies.export import DeterministicActor
 
         n_prim = self.policy.action_dist.n_primitives
-        mask = self._masks(observations, agents).float() if self.primitive_mask else torch.ones(len(agents), n_prim)
+        mask = self._masks(observations, agents, batch).float() if self.primitive_mask else torch.ones(len(agents), n_prim)
         inputs = tuple(batch[k] for k in self.keys) + (mask,)
         if self._script is None:
             self._script = torch.jit.freeze(torch.jit.trace(DeterministicActor(self.policy).eval(), inputs))
