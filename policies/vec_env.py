@@ -79,6 +79,8 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
+from policies.flat_actions import FlatHybridActions
+
 __all__ = ["PettingZooVecEnv", "make_formation_vec_env"]
 
 STATE_KEY = "state"
@@ -104,10 +106,7 @@ class _CopyRunner:
         if STATE_KEY in agent_space.spaces:
             raise ValueError(f"the agent observation already has a {STATE_KEY!r} key")
         act_space = env.action_space(first)
-        if not (isinstance(act_space, spaces.Dict) and set(act_space.spaces) == {"primitive", "refine"}
-                and isinstance(act_space["primitive"], spaces.Discrete) and isinstance(act_space["refine"], spaces.Box)
-                and len(act_space["refine"].shape) == 1):
-            raise TypeError(f"per-agent action space must be Dict(primitive=Discrete, refine=Box(k,)), got {act_space}")
+        self.flat = FlatHybridActions(act_space)  # TypeError for any other action space
         for agent in self.agents[1:]:
             if env.observation_space(agent) != agent_space or env.action_space(agent) != act_space:
                 raise ValueError(f"agent {agent} has other spaces than {first}: one shared policy needs equal spaces")
@@ -115,13 +114,7 @@ class _CopyRunner:
         if not isinstance(state_space, spaces.Box):
             raise TypeError("the env must have a Box state_space and a state() method (global state)")
         self.obs_space = spaces.Dict({**agent_space.spaces, STATE_KEY: state_space})
-        self.prim_lo = int(act_space["primitive"].start)
-        self.prim_hi = self.prim_lo + int(act_space["primitive"].n) - 1
-        refine = act_space["refine"]
-        self.ref_lo, self.ref_hi = refine.low.astype(np.float64), refine.high.astype(np.float64)
-        low = np.concatenate([[self.prim_lo], refine.low]).astype(np.float32)
-        high = np.concatenate([[self.prim_hi], refine.high]).astype(np.float32)
-        self.action_space = spaces.Box(low, high, dtype=np.float32)
+        self.action_space = self.flat.space
         # the absorbing observation: zeros (clipped into the space for spaces that exclude 0)
         self.zero_obs = {k: np.clip(np.zeros(sp.shape, sp.dtype), sp.low, sp.high).astype(sp.dtype)
                          for k, sp in self.obs_space.spaces.items()}
@@ -172,11 +165,7 @@ class _CopyRunner:
         for i, agent in enumerate(self.agents):
             if not self.active[i]:
                 continue  # absorbing slot: its action is ignored
-            row = a[i]
-            if not np.all(np.isfinite(row)):
-                raise ValueError(f"action of slot {self.copy_index * self.n + i} ({agent}) contains NaN or inf")
-            prim = int(np.clip(np.rint(row[0]), self.prim_lo, self.prim_hi))
-            out[agent] = {"primitive": prim, "refine": np.clip(row[1:], self.ref_lo, self.ref_hi).astype(np.float32)}
+            out[agent] = self.flat.decode(a[i], f"slot {self.copy_index * self.n + i} ({agent})")
         return out
 
     def step(self, actions: np.ndarray):

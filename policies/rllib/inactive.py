@@ -33,6 +33,8 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils.env import ParallelEnv
 
+from policies.flat_actions import FlatHybridActions
+
 STATE_KEY = "state"
 
 __all__ = ["InactiveAgentsWrapper", "STATE_KEY"]
@@ -52,15 +54,9 @@ class InactiveAgentsWrapper(ParallelEnv):
         agent_space, act = env.observation_space(first), env.action_space(first)
         if not isinstance(agent_space, spaces.Dict) or STATE_KEY in agent_space.spaces:
             raise TypeError(f"per-agent observations must be a Dict without a {STATE_KEY!r} key, got {agent_space}")
-        if not (isinstance(act, spaces.Dict) and set(act.spaces) == {"primitive", "refine"}):
-            raise TypeError(f"per-agent actions must be Dict(primitive=Discrete, refine=Box), got {act}")
+        self.flat = FlatHybridActions(act)  # TypeError for any other action space
         self._obs_space = spaces.Dict({**agent_space.spaces, STATE_KEY: env.state_space})
-        self.prim_lo = int(act["primitive"].start)
-        self.prim_hi = self.prim_lo + int(act["primitive"].n) - 1
-        ref = act["refine"]
-        self.ref_lo, self.ref_hi = ref.low.astype(np.float64), ref.high.astype(np.float64)
-        self._act_space = spaces.Box(np.concatenate([[self.prim_lo], ref.low]).astype(np.float32),
-                                     np.concatenate([[self.prim_hi], ref.high]).astype(np.float32), dtype=np.float32)
+        self._act_space = self.flat.space
         self.observation_spaces = {a: self._obs_space for a in self.possible_agents}
         self.action_spaces = {a: self._act_space for a in self.possible_agents}
         self._zero = {k: np.clip(np.zeros(sp.shape, sp.dtype), sp.low, sp.high).astype(sp.dtype)
@@ -104,13 +100,7 @@ class InactiveAgentsWrapper(ParallelEnv):
                 continue
             if agent not in actions:
                 raise ValueError(f"no action for active agent {agent!r}")
-            row = np.asarray(actions[agent], dtype=np.float64).reshape(-1)
-            if row.shape != self._act_space.shape:
-                raise ValueError(f"action of {agent} must have shape {self._act_space.shape}, got {row.shape}")
-            if not np.all(np.isfinite(row)):
-                raise ValueError(f"action of {agent} contains NaN or inf")
-            prim = int(np.clip(np.rint(row[0]), self.prim_lo, self.prim_hi))
-            out[agent] = {"primitive": prim, "refine": np.clip(row[1:], self.ref_lo, self.ref_hi).astype(np.float32)}
+            out[agent] = self.flat.decode(actions[agent], agent)
         return out
 
     def step(self, actions: dict[str, Any]):
