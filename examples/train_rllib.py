@@ -84,7 +84,15 @@ def summary(result: dict) -> dict:
             "episode_len_mean": float(runners.get("episode_len_mean", float("nan"))),
             "policy_loss": float(learner.get("policy_loss", float("nan"))),
             "vf_loss": float(learner.get("vf_loss", float("nan"))),
-            "entropy": float(learner.get("entropy", float("nan")))}
+            "entropy": float(learner.get("entropy", float("nan"))),
+            "entropy_coeff": float(learner.get("curr_entropy_coeff", float("nan")))}
+
+
+def trim_progress(progress: Path, iteration: int) -> None:
+    """Drop rows past the resumed checkpoint: a chunk stopped between checkpoints logged iterations that run again."""
+    if progress.exists():
+        lines = [line for line in progress.read_text().splitlines() if line.strip()]
+        progress.write_text("".join(line + "\n" for line in lines if json.loads(line)["iteration"] <= iteration))
 
 
 def plot_curve(progress: Path, out_png: Path) -> None:
@@ -123,6 +131,7 @@ def main(cfg: Config) -> Path:
     if resume is not None and resume.is_dir():
         restore(algo, str(resume))  # the restore, and the weights pushed to the env runners
         print(f"resumed {resume} at iteration {algo.iteration}")
+        trim_progress(out / "progress.jsonl", algo.iteration)
     (out / f"config-{algo.iteration}.json").write_text(json.dumps(asdict(cfg), indent=1))
     writer = SummaryWriter(str(out / "logs"))
     t0 = time.time()

@@ -18,6 +18,7 @@ from __future__ import annotations
 import copy
 from typing import Optional
 
+import numpy as np
 import torch
 
 from policies.distribution import apply_primitive_mask
@@ -51,6 +52,8 @@ def hybrid_kl(t_logits: torch.Tensor, t_means: torch.Tensor, t_log_std: torch.Te
 class AnchorPhase:
     """After each PPO update, ``epochs`` passes of ``KL(teacher || student)`` on the rollout buffer.
 
+    The frozen teacher runs once per rollout (:meth:`teacher_parts`), not once per pass.
+
     :param teacher: a frozen copy is kept (a :class:`policies.policy.GraphMAPPOPolicy` of the same architecture).
     :param learning_rate: of the phase's own Adam, over the actor's parameters (the critic's own
         modules are left out: the KL does not depend on them).
@@ -81,16 +84,43 @@ class AnchorPhase:
         # the logits are already masked by get_distribution: masked entries are MASKED_LOGIT in both
         return hybrid_kl(*t, *s)
 
+    def teacher_parts(self, buffer, batch_size: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The frozen teacher's logits ``(T, K)`` and means ``(T, K, D)`` on every sample of the buffer, and its log-std.
+
+        Computed once per rollout: the teacher does not change between the phase's epochs.
+        """
+        total = buffer.buffer_size * buffer.n_envs
+        logits, means = [], []
+        with torch.no_grad():
+            for start in range(0, total, batch_size):
+                obs = buffer._get_samples(np.arange(start, min(start + batch_size, total))).observations
+                lg, mu, log_std = self._parts(self.teacher, obs)
+                logits.append(lg)
+                means.append(mu)
+        return torch.cat(logits), torch.cat(means), log_std
+
     def run(self, policy, buffer, batch_size: int, actor_params: list[torch.nn.Parameter],
             max_grad_norm: float = 10.0) -> tuple[float, float]:
-        """The phase; returns the mean KL over the first and over the last pass."""
+        """The phase; returns the mean KL over the first and over the last pass.
+
+        ``buffer`` is the SB3 rollout buffer after PPO's update (its arrays flattened by ``get``);
+        minibatches are drawn as ``get`` draws them (a fresh ``np.random`` permutation per pass).
+        """
         if self.optimizer is None:
             self.optimizer = torch.optim.Adam(actor_params, lr=self.learning_rate, eps=1e-5)
+        if not buffer.generator_ready:
+            next(buffer.get(batch_size))  # flattens the (steps, envs) arrays to samples
+        t_logits, t_means, t_log_std = self.teacher_parts(buffer, batch_size)
+        total = buffer.buffer_size * buffer.n_envs
         first, last = [], []
         for epoch in range(self.epochs):
             kls = []
-            for batch in buffer.get(batch_size):
-                loss = self.kl(policy, batch.observations).mean()
+            order = np.random.permutation(total)
+            for start in range(0, total, batch_size):
+                idx = order[start:start + batch_size]
+                t = torch.as_tensor(idx)
+                s = self._parts(policy, buffer._get_samples(idx).observations)
+                loss = hybrid_kl(t_logits[t], t_means[t], t_log_std, *s).mean()
                 self.optimizer.zero_grad()
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(actor_params, max_grad_norm)

@@ -2,6 +2,7 @@
 
 import copy
 
+import pytest
 import torch
 from torch.distributions import Categorical, Normal, kl_divergence
 
@@ -62,4 +63,35 @@ def test_anchor_phase_pulls_a_drifted_actor_back_and_leaves_the_critic_alone():
     assert kl_now < 0.5 * kl_drifted  # 2.25 -> 0.86 when written
     for key, val in model.policy.value_net.state_dict().items():
         torch.testing.assert_close(val, value_before[key])
+    venv.close()
+
+
+def test_cached_teacher_follows_the_shuffled_minibatches():
+    """The teacher runs once per rollout; its cached rows must meet the student's rows of the same samples."""
+    venv = make_formation_vec_env(1, seed=0, **EASY)
+    model = MAPPO(venv, n_steps=16, batch_size=24, n_epochs=1, seed=0)
+    with torch.no_grad():  # logits that vary from sample to sample (a fresh head's are all near 0), and no
+        torch.manual_seed(0)  # zero biases: with them the voxel CNN's norms amplify a 1e-12 step on all-zero maps
+        for p in model.policy.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+        model.policy.action_net.weight.normal_(0.0, 0.3)
+    teacher = copy.deepcopy(model.policy)
+    with torch.no_grad():  # ... and a student whose KL to the teacher varies too: misaligned rows would show
+        model.policy.action_net.weight.mul_(-1.0)
+    model.anchor = AnchorPhase(teacher, learning_rate=1e-12, epochs=1)  # measures, moves nothing
+    model.learning_rate = 0.0
+    model.lr_schedule = lambda _: 0.0
+    model.learn(16)
+    obs = next(iter(model.rollout_buffer.get(None))).observations
+    with torch.no_grad():
+        direct = float(model.anchor.kl(model.policy, obs).mean())
+    # 96 samples in 4 equal minibatches: the mean of their means is the mean over the buffer
+    assert model.logger.name_to_value["train/anchor_kl"] == pytest.approx(direct, rel=1e-4)
+    t_logits, t_means, t_log_std = model.anchor.teacher_parts(model.rollout_buffer, 24)
+    with torch.no_grad():
+        s_logits, s_means, s_log_std = model.anchor._parts(model.policy, obs)
+        rows = hybrid_kl(t_logits, t_means, t_log_std, s_logits, s_means, s_log_std)
+        rolled = hybrid_kl(t_logits.roll(1, 0), t_means.roll(1, 0), t_log_std, s_logits, s_means, s_log_std)
+    assert float(rows.std()) > 0.05 * float(rows.mean())  # the rows differ, so the check above can fail
+    assert float(rolled.mean()) != pytest.approx(direct, rel=1e-2)
     venv.close()
