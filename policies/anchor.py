@@ -111,7 +111,7 @@ class AnchorPhase:
         if not buffer.generator_ready:
             next(buffer.get(batch_size))  # flattens the (steps, envs) arrays to samples
         t_logits, t_means, t_log_std = self.teacher_parts(buffer, batch_size)
-        total = buffer.buffer_size * buffer.n_envs
+        total = len(t_logits)  # one row per sample of the buffer
         first, last = [], []
         for epoch in range(self.epochs):
             kls = []
