@@ -19,6 +19,7 @@ the SB3 trainer's defaults (:data:`policies.mappo.PAPER_DEFAULTS`). Choices, and
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any, Optional
 
 from ray.rllib.algorithms.ppo import PPOConfig
@@ -82,7 +83,5 @@ def restore(algo, path: str) -> None:
     whatever the checkpoint's env-runner state holds. (A 1-runner test checkpoint restored right
     without it, so the cause is not pinned down.)
     """
-    from pathlib import Path
-
     algo.restore_from_path(str(Path(path).resolve()))
     algo.env_runner_group.sync_weights(from_worker_or_learner_group=algo.learner_group, inference_only=True)
