@@ -12,6 +12,8 @@ ValueNorm state included), <out>/progress*.csv (SB3's CSV logger, one file per c
   that each stop wherever the session does.
 - ``--init <zip>`` starts from another checkpoint's weights (e.g. the imitation warm start),
   whatever its observation space; ``--critic-warmup`` then trains the critic alone at first.
+- ``--mask-horizon``/``--mask-margin`` set the primitive mask the policy trains with; its
+  checkpoints record them, so a resume or a deployment keeps the mask it last trained with.
 - Keep training seeds away from the validation (100+) and test (0-9) seeds.
 """
 from __future__ import annotations
@@ -32,6 +34,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output_format
 from stable_baselines3.common.save_util import load_from_zip_file
 
+from gym_uav_formation.action_mask import MaskConfig
 from gym_uav_formation.rewards import RewardConfig
 from policies.anchor import AnchorPhase
 from policies.mappo import MAPPO
@@ -84,6 +87,10 @@ class Config:
     collision_terminates: bool = False
     collision_penalty: float = 10.0
     crash_penalty: float = 50.0
+    # the primitive mask's look-ahead and margin (gym_uav_formation.action_mask.MaskConfig); the policy
+    # records them in its checkpoints, and deployment computes the same mask
+    mask_horizon: float = 1.0  # s
+    mask_margin: float = 0.3  # m
 
 
 def parse() -> Config:
@@ -95,7 +102,8 @@ def make_env(cfg: Config, seed: Optional[int] = None):
     return make_formation_vec_env(cfg.n_envs, subprocess=cfg.n_envs > 1, seed=cfg.seed if seed is None else seed, scenario=cfg.scenario,
                                   num_uavs=cfg.num_uavs, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s),
                                   collision_terminates=cfg.collision_terminates, collision_penalty=cfg.collision_penalty,
-                                  crash_penalty=cfg.crash_penalty)
+                                  crash_penalty=cfg.crash_penalty,
+                                  mask_config=MaskConfig(horizon=cfg.mask_horizon, margin=cfg.mask_margin))
 
 
 def resume_path(cfg: Config) -> str:

@@ -17,6 +17,7 @@ from typing import Any, Callable, Optional
 import numpy as np
 import torch
 
+from gym_uav_formation.action_mask import MaskConfig
 from gym_uav_formation.baselines.reference import FlyAtTargetController, RandomController  # noqa: F401 (re-export)
 from gym_uav_formation.envs.wrappers import decode_flat_actions
 
@@ -35,7 +36,12 @@ class PolicyController:
     ``primitive_mask`` (default: as the policy was trained, :attr:`GraphMAPPOPolicy.masked`): the
     primitive categorical is restricted to the primitives of the observation's ``primitive_mask``
     entry (computed from the observation with :func:`gym_uav_formation.action_mask.primitive_mask`
-    when the entry is absent), exactly as in training.
+    when the entry is absent), exactly as in training. The mask is the one the policy was trained
+    with: ``mask_config`` (default: the policy's :attr:`~policies.policy.GraphMAPPOPolicy.mask_config`,
+    saved with the checkpoint). When it differs from the config of the env given to :meth:`reset`
+    (an env not given is taken to have the default :class:`~gym_uav_formation.action_mask.MaskConfig`),
+    the controller computes the mask itself from the observation with it, instead of reading the
+    env's entry. A policy without a recorded config uses the env's entry.
     With ``shield=True`` the primitive is chosen among those that
     :func:`gym_uav_formation.shield.primitive_clearance` finds clear of the agent's own voxel map
     (each with the refinement the policy gives it; with ``shield_neighbours`` also clear of the
@@ -49,7 +55,10 @@ class PolicyController:
 
     def __init__(self, policy, deterministic: bool = True, shield: bool = False, shield_horizon: float = 1.0,
                  shield_margin: float = 0.3, shield_neighbours: bool = True, primitive_mask: Optional[bool] = None,
-                 torchscript: bool = False) -> None:
+                 torchscript: bool = False, mask_config: Optional[MaskConfig] = None) -> None:
+        if mask_config is not None and not isinstance(mask_config, MaskConfig):
+            raise TypeError(f"mask_config must be a MaskConfig, got {type(mask_config).__name__}")
+        self.mask_config = mask_config if mask_config is not None else getattr(policy, "mask_config", None)
         if torchscript and (shield or not deterministic):
             raise ValueError("torchscript=True runs the deterministic actor: it needs deterministic=True and shield=False")
         self.torchscript = bool(torchscript)
@@ -70,6 +79,7 @@ class PolicyController:
         self.interventions = 0
         self._plan: dict = {}  # the env's planning keywords for the shield, set by reset
         self._mask_kwargs: dict = {}  # the env's action semantics for masks computed here, set by reset
+        self._env_mask_config = MaskConfig()  # the config of the env's primitive_mask entry, set by reset
 
     def reset(self, env_info: Optional[dict] = None) -> None:
         self.interventions = 0
@@ -78,15 +88,20 @@ class PolicyController:
 
             self._plan = env_planning(env_info)
         self._mask_kwargs = dict(getattr((env_info or {}).get("env"), "mask_kwargs", {}))
+        self._env_mask_config = self._mask_kwargs.get("config", MaskConfig())
 
     def _masks(self, observations: dict, agents: list[str], batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        if all("primitive_mask" in observations[a] for a in agents):
+        env_entry = self.mask_config is None or self.mask_config == self._env_mask_config
+        if env_entry and all("primitive_mask" in observations[a] for a in agents):
             rows = np.stack([observations[a]["primitive_mask"] for a in agents])
         else:  # from the arrays already stacked for the network: the same numbers as observations_mask
             from gym_uav_formation.action_mask import primitive_mask
 
+            kwargs = dict(self._mask_kwargs)
+            if self.mask_config is not None:
+                kwargs["config"] = self.mask_config
             rows = primitive_mask(batch["self"][:, :3].numpy(), batch["voxels"].numpy(), batch["nodes"].numpy(),
-                                  batch["mask"].numpy(), **self._mask_kwargs)
+                                  batch["mask"].numpy(), **kwargs)
         return torch.as_tensor(rows)
 
     @torch.no_grad()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from typing import Any, Optional
 
 import numpy as np
@@ -10,7 +11,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import DictRolloutBuffer
 
 from policies.anchor import AnchorPhase
-from policies.policy import GraphMAPPOPolicy
+from policies.policy import GraphMAPPOPolicy, as_mask_config
 from policies.rollout_buffer import CompactDictRolloutBuffer
 
 # The seed paper's values (gamma, GAE lambda, Adam lr, clip); the rest follows official MAPPO
@@ -47,6 +48,9 @@ class MAPPO(PPO):
       (not during the critic warm-up); it pulls the actor back towards its teacher (the warm start)
       and logs ``train/anchor_kl`` (before) and ``train/anchor_kl_after``. It is not saved with
       the model: a resumed run passes it again (``examples/train_mappo.py --anchor``).
+    - The policy records the training env's ``mask_config`` (:attr:`GraphMAPPOPolicy.mask_config`,
+      saved with the checkpoint), also when a checkpoint is loaded onto a new env: the mask the
+      policy is deployed with is the one it was last trained with.
     """
 
     def __init__(self, env, policy=GraphMAPPOPolicy, *, learner_threads: Optional[int] = None,
@@ -67,6 +71,13 @@ class MAPPO(PPO):
 
     def _setup_model(self) -> None:
         super()._setup_model()
+        if self.env is not None and getattr(self.policy, "masked", False):
+            try:
+                config = as_mask_config(self.env.get_attr("mask_config", [0])[0])
+            except AttributeError:  # an env without the attribute: keep what the policy has
+                config = self.policy.mask_config
+            self.policy.mask_config = config  # saved through policy_kwargs, which SB3 stores in the zip
+            self.policy_kwargs = {**self.policy_kwargs, "mask_config": None if config is None else asdict(config)}
         if getattr(self, "actor_lr_scale", 1.0) != 1.0:
             critic = self.critic_parameters()
             ids = {id(p) for p in critic}

@@ -2,17 +2,29 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from typing import Any, Optional
 
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 
+from gym_uav_formation.action_mask import MaskConfig
+
 from policies.distribution import HybridActionDistribution
 from policies.features import GraphFeaturesExtractor, SplitMlpExtractor
 from policies.value_norm import ValueNorm
 
 MASK_KEY = "primitive_mask"
+
+
+def as_mask_config(config: Optional[MaskConfig | dict]) -> Optional[MaskConfig]:
+    """A :class:`MaskConfig` from itself, its fields as a dict (how checkpoints store it) or None."""
+    if config is None or isinstance(config, MaskConfig):
+        return config
+    if isinstance(config, dict):
+        return MaskConfig(**config)
+    raise TypeError(f"mask_config must be a MaskConfig, a dict of its fields or None, got {type(config).__name__}")
 
 
 class GraphMAPPOPolicy(ActorCriticPolicy):
@@ -27,12 +39,19 @@ class GraphMAPPOPolicy(ActorCriticPolicy):
     ``critic_detach`` (default False): the value loss does not reach the shared observation
     encoders (:class:`policies.features.SplitMlpExtractor`), so fitting the critic cannot move the
     actor; for fine-tuning a warm start.
+    ``mask_config``: the :class:`~gym_uav_formation.action_mask.MaskConfig` (or its fields as a dict)
+    of the env that made the masks it was trained with, kept in :attr:`mask_config` and saved with
+    the checkpoint, so that deployment computes the same mask (:class:`policies.controllers.PolicyController`).
+    :class:`policies.mappo.MAPPO` sets it from its training env; None (checkpoints older than it) means
+    the env's own.
     """
 
     def __init__(self, observation_space, action_space, lr_schedule, *, pi: Optional[list[int]] = None,
                  vf: Optional[list[int]] = None, log_std_init: float = -0.5, entropy_weights: tuple[float, float] = (1.0, 0.1),
                  value_norm: bool = True, use_primitive_mask: bool = True, critic_detach: bool = False,
+                 mask_config: Optional[MaskConfig | dict] = None,
                  features_extractor_kwargs: Optional[dict] = None, **kwargs: Any) -> None:
+        self.mask_config = as_mask_config(mask_config)
         self._critic_detach = bool(critic_detach)
         self._pi, self._vf = pi or [128], vf or [128]
         self._use_primitive_mask = bool(use_primitive_mask)
@@ -101,7 +120,8 @@ class GraphMAPPOPolicy(ActorCriticPolicy):
         data = super()._get_constructor_parameters()
         data.update(pi=self._pi, vf=self._vf, log_std_init=self._log_std_init, entropy_weights=self._entropy_weights,
                     value_norm=self.use_value_norm, use_primitive_mask=self._use_primitive_mask,
-                    critic_detach=self._critic_detach)
+                    critic_detach=self._critic_detach,
+                    mask_config=None if self.mask_config is None else asdict(self.mask_config))
         for key in ("features_extractor_class", "share_features_extractor", "use_sde", "squash_output", "full_std",
                     "use_expln", "sde_net_arch", "log_std_init_"):
             data.pop(key, None)

@@ -280,3 +280,46 @@ def test_shipped_policy_beats_fly_at_target_on_collisions_and_keeps_the_target()
     assert naive["collision_rate_pct"] > 10.0  # the reference does collide here
     assert ours["collision_rate_pct"] < 0.1 * naive["collision_rate_pct"], (ours, naive)
     assert ours["tracking_error_m"] < 1.0 and ours["path_ratio"] < 1.4 and ours["alive_pct"] == 100.0, ours
+
+
+def test_checkpoints_record_the_training_mask_and_deployment_computes_it(tmp_path):
+    from gym_uav_formation.action_mask import MaskConfig, observations_mask
+    from policies.policy import as_mask_config
+
+    long = MaskConfig(horizon=2.0, margin=1.5)  # wide enough to differ from the default at the start
+    env_kw = {**EASY, "sensing": "analytic", "obstacles": "high", "num_uavs": 6, "max_steps": 8}
+    venv = make_formation_vec_env(1, seed=0, **env_kw, mask_config=long)
+    model = MAPPO(venv, n_steps=8, batch_size=24, n_epochs=1, seed=0)
+    assert model.policy.mask_config == long  # taken from the training env
+    model.save(tmp_path / "m.zip")
+    venv.close()
+    ctrl = load_policy(tmp_path / "m.zip")
+    assert ctrl.mask_config == long  # travels with the checkpoint, no env needed
+
+    env = FormationTrackingEnv(**env_kw)  # the default (1 s) mask in its observations
+    obs, _ = env.reset(seed=104)
+    agents = list(obs)
+    want = observations_mask([obs[a] for a in agents], **{**env.mask_kwargs, "config": long})
+    env_rows = np.stack([obs[a]["primitive_mask"] for a in agents])
+    assert (want != env_rows).any()  # the two look-aheads disagree here, so the check below can fail
+    ctrl.reset({"env": env})
+    batch = {k: torch.as_tensor(np.stack([obs[a][k] for a in agents]), dtype=torch.float32) for k in ctrl.keys}
+    np.testing.assert_array_equal(ctrl._masks(obs, agents, batch).numpy(), want)
+    for a, k in ctrl.act(obs).items():
+        assert want[agents.index(a), k["primitive"]] == 1
+    # told to use the env's config, it reads the env's entry (a sentinel here) instead of recomputing
+    same = load_policy(tmp_path / "m.zip", mask_config=MaskConfig())
+    same.reset({"env": env})
+    sentinel = {a: {**o, "primitive_mask": np.eye(15, dtype=np.int8)[3]} for a, o in obs.items()}
+    assert {k["primitive"] for k in same.act(sentinel).values()} == {3}
+    env.close()
+
+    # a resume onto another env records that env's mask: the policy trains, and deploys, with it
+    venv = make_formation_vec_env(1, seed=0, **env_kw)
+    assert MAPPO.load(tmp_path / "m.zip", env=venv, device="cpu").policy.mask_config == MaskConfig()
+    venv.close()
+    assert as_mask_config({"horizon": 2.0, "margin": 1.5}) == long
+    with pytest.raises(TypeError, match="mask_config"):
+        as_mask_config(2.0)
+    with pytest.raises(TypeError, match="mask_config"):
+        load_policy(tmp_path / "m.zip", mask_config={"horizon": 2.0})
