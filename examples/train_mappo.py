@@ -177,6 +177,7 @@ def plot_curve(rows: list[dict], out_png: Path, title: str = "graph MAPPO traini
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     def series(key):
         pts = [(float(r["time/total_timesteps"]), float(r[key])) for r in rows if r.get(key) not in (None, "")]
@@ -189,6 +190,7 @@ def plot_curve(rows: list[dict], out_png: Path, title: str = "graph MAPPO traini
         x, y = series(key)
         ax.plot(x, y, lw=1.5)
         ax.set_xlabel("agent-steps")
+        ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v / 1e3:.0f}k"))
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     x, y = series("rollout/alive_pct")

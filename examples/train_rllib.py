@@ -12,6 +12,8 @@ dict, flattened as Tune's TBX logger does (``tensorboard --logdir <out>/logs``).
 ``Algorithm`` logs nothing itself in ray 2.60 (it has no ``logger_creator``).
 
 - ``--iterations`` is the run's total: ``--resume auto`` continues <out>/checkpoint up to it.
+- ``--keep-checkpoints`` also keeps a copy of every checkpoint in <out>/checkpoints/iteration_<n>,
+  for scoring them on validation seeds afterwards.
 - Evaluate the result like any controller: ``uav-formation eval --controller <out>/checkpoint``.
 - Keep training seeds away from the validation (100+) and test (0-9) seeds.
 """
@@ -53,6 +55,9 @@ class Config:
     resume: str = ""  # "auto": continue <out>/checkpoint when it exists; or a checkpoint directory
     address: str = ""  # an existing Ray cluster ("auto" or host:port); empty starts a local Ray
     checkpoint_every: int = 10  # iterations
+    keep_checkpoints: bool = False  # also keep each checkpoint as <out>/checkpoints/iteration_<n> (to compare them)
+    # the refinement's initial log-std (GraphMAPPOPolicy's log_std_init); a new run only, a resume keeps its own
+    log_std_init: float = -0.5
 
 
 def parse() -> Config:
@@ -125,7 +130,8 @@ def main(cfg: Config) -> Path:
     algo_cfg = ppo_config(env_config(cfg), num_env_runners=cfg.num_env_runners,
                           rollout_fragment_length=cfg.rollout_fragment_length, train_batch_size=cfg.train_batch_size,
                           minibatch_size=cfg.minibatch_size, num_epochs=cfg.num_epochs, lr=cfg.lr,
-                          entropy_coeff=cfg.entropy_coeff, seed=cfg.seed)
+                          entropy_coeff=cfg.entropy_coeff, seed=cfg.seed,
+                          policy_kwargs={"log_std_init": cfg.log_std_init})
     algo = algo_cfg.build_algo()
     resume = out / "checkpoint" if cfg.resume == "auto" else Path(cfg.resume) if cfg.resume else None
     if resume is not None and resume.is_dir():
@@ -146,7 +152,9 @@ def main(cfg: Config) -> Path:
                 writer.add_scalar(key, value, global_step=row["agent_steps"])
         writer.flush()
         if algo.iteration % cfg.checkpoint_every == 0:
-            save(algo, out)
+            saved = save(algo, out)
+            if cfg.keep_checkpoints:
+                shutil.copytree(saved, out / "checkpoints" / f"iteration_{algo.iteration}", dirs_exist_ok=True)
     final = save(algo, out)
     plot_curve(out / "progress.jsonl", out / "training_curve.png")
     print(f"wrote {final} (iteration {algo.iteration}); evaluate: uav-formation eval --controller {final}")

@@ -71,7 +71,6 @@ def ppo_config(env_config: dict, *, num_env_runners: int = 0, rollout_fragment_l
         .learners(num_learners=0)
         .debugging(seed=seed)
     )
-    return cfg
 
 
 def restore(algo, path: str) -> None:
