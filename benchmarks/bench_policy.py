@@ -61,8 +61,9 @@ def deployed_latency(checkpoint: str, repeats: int) -> dict:
         times = [median_ms(lambda f=f: ctrl.act(f), repeats, warmup=2) for f in frames]
         out[f"{name}_act_ms_per_uav"] = float(np.median(times)) / 6
 
-    out["mask_ms_per_uav"] = float(np.median([median_ms(lambda f=f: observations_mask(list(f.values())), repeats, warmup=2)
-                                              for f in frames])) / 6
+    config = {"config": ctrl.mask_config} if ctrl.mask_config is not None else {}  # the mask it trained with
+    out["mask_ms_per_uav"] = float(np.median([median_ms(lambda f=f: observations_mask(list(f.values()), **config), repeats,
+                                                        warmup=2) for f in frames])) / 6
     print(f"deployed act() at N=6, mask inside: eager {out['eager_act_ms_per_uav']:.3f} ms/UAV, torchscript "
           f"{out['torchscript_act_ms_per_uav']:.3f} ms/UAV (mask alone {out['mask_ms_per_uav']:.3f}); goal <= 0.5", flush=True)
     return out

@@ -62,7 +62,7 @@ class PolicyController:
         if torchscript and (shield or not deterministic):
             raise ValueError("torchscript=True runs the deterministic actor: it needs deterministic=True and shield=False")
         self.torchscript = bool(torchscript)
-        self._script = None
+        self._script: Optional[dict] = None  # traced actors by graph row count (torchscript=True)
         self._shield_params = None
         self.primitive_mask = bool(getattr(policy, "masked", False)) if primitive_mask is None else bool(primitive_mask)
         if shield:
@@ -124,13 +124,20 @@ class PolicyController:
 
     def _act_script(self, agents: list[str], batch: dict[str, torch.Tensor], observations: dict) -> ActionDict:
         from policies.export import DeterministicActor
+        from policies.graph_attention import real_rows
 
         n_prim = self.policy.action_dist.n_primitives
         mask = self._masks(observations, agents, batch).float() if self.primitive_mask else torch.ones(len(agents), n_prim)
-        inputs = tuple(batch[k] for k in self.keys) + (mask,)
+        # the graph rows trimmed to the real ones, as the eager graph net does: a trace bakes the row
+        # count in, so there is one traced actor per count (a new one only when UAVs are lost)
+        m = real_rows(batch["mask"])
+        rows = {"nodes": batch["nodes"][:, :m], "edges": batch["edges"][:, :m], "mask": batch["mask"][:, :m]}
+        inputs = tuple(rows.get(k, batch[k]) for k in self.keys) + (mask,)
         if self._script is None:
-            self._script = torch.jit.freeze(torch.jit.trace(DeterministicActor(self.policy).eval(), inputs))
-        k, refine = self._script(*inputs)
+            self._script = {}
+        if m not in self._script:
+            self._script[m] = torch.jit.freeze(torch.jit.trace(DeterministicActor(self.policy).eval(), inputs))
+        k, refine = self._script[m](*inputs)
         return _flat_to_dict(agents, torch.cat([k.to(refine.dtype)[:, None], refine], dim=1).numpy(), n_prim)
 
     def _shielded(self, dist, batch: dict[str, torch.Tensor]) -> np.ndarray:

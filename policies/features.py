@@ -57,6 +57,22 @@ def pool_voxels(voxels: torch.Tensor, k: int) -> torch.Tensor:
     column of the map is dropped: 50 x 100 gives 25 x 50 for k = 2 and 13 x 25 for k = 4."""
     if k <= 1:
         return voxels
+    h, w = int(voxels.shape[-2]), int(voxels.shape[-1])
+    if h % k or w % k:
+        return _pool_voxels_ceil(voxels, k)
+    # whole blocks: elementwise ops over the k*k strided views, 3-4x faster than the pooling
+    # kernels on small batches, and the same numbers (the mean sums in avg_pool2d's row-major order)
+    views = [voxels[:, :, i::k, j::k] for i in range(k) for j in range(k)]
+    depth, thick, known = views[0][:, 0:1], views[0][:, 1:2], views[0][:, 2:3]
+    for v in views[1:]:
+        depth = torch.minimum(depth, v[:, 0:1])
+        thick = torch.maximum(thick, v[:, 1:2])
+        known = known + v[:, 2:3]
+    return torch.cat([depth, thick, known / (k * k)], dim=1)
+
+
+def _pool_voxels_ceil(voxels: torch.Tensor, k: int) -> torch.Tensor:
+    """:func:`pool_voxels` with the pooling kernels (``ceil_mode``: partial edge blocks)."""
     depth = -nn.functional.max_pool2d(-voxels[:, 0:1], k, ceil_mode=True)
     thick = nn.functional.max_pool2d(voxels[:, 1:2], k, ceil_mode=True)
     known = nn.functional.avg_pool2d(voxels[:, 2:3], k, ceil_mode=True)

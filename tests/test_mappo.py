@@ -195,11 +195,14 @@ def test_exported_actor_matches_eager(tmp_path):
     # and it is the controller's deterministic action, eager or through its own traced actor
     acts = PolicyController(model.policy).act(obs)
     scripted = PolicyController(model.policy, torchscript=True)
-    for frame in (obs, {a: obs[a] for a in agents[:3]}):  # traced on 5 agents, then run on 3
+    lost = {a: {**obs[a], "mask": np.r_[obs[a]["mask"][:2], np.zeros(14, obs[a]["mask"].dtype)]} for a in agents[:2]}
+    # traced on 5 agents, run on 3, then on 2 that see one neighbour (fewer graph rows: a second trace)
+    for frame in (obs, {a: obs[a] for a in agents[:3]}, lost):
         got, want = scripted.act(frame), PolicyController(model.policy).act(frame)
         assert [got[a]["primitive"] for a in frame] == [want[a]["primitive"] for a in frame]
         np.testing.assert_allclose(np.stack([got[a]["refine"] for a in frame]), np.stack([want[a]["refine"] for a in frame]),
                                    atol=1e-5)
+    assert sorted(scripted._script) == [2, 5]
     with pytest.raises(ValueError, match="deterministic"):
         PolicyController(model.policy, torchscript=True, shield=True)
     assert [acts[a]["primitive"] for a in agents] == k_e.tolist()

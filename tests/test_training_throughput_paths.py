@@ -159,3 +159,18 @@ def test_a_trace_made_on_few_real_rows_serves_more_rows():
         k_t, r_t = traced(*inputs)
     torch.testing.assert_close(k_t, k_e)
     torch.testing.assert_close(r_t, r_e, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("k", [2, 5])
+def test_whole_block_pooling_is_bit_identical_to_the_pooling_kernels(k):
+    # the fast path (strided views) must give the kernels' numbers exactly: checkpoints were trained,
+    # and episodes recorded, with them
+    from policies.features import _pool_voxels_ceil
+
+    rng = np.random.default_rng(k)
+    x = rng.random((6, 3, 50, 100)).astype(np.float32)
+    x[:, 1] *= rng.random((6, 50, 100)) > 0.7  # sparse columns, as the sensor gives
+    x = torch.as_tensor(x)
+    got, want = pool_voxels(x, k), _pool_voxels_ceil(x, k)
+    assert got.shape == want.shape == (6, 3, 50 // k, 100 // k)
+    assert torch.equal(got, want)
