@@ -62,7 +62,7 @@ class PolicyController:
         if torchscript and (shield or not deterministic):
             raise ValueError("torchscript=True runs the deterministic actor: it needs deterministic=True and shield=False")
         self.torchscript = bool(torchscript)
-        self._script: Optional[dict] = None  # traced actors by graph row count (torchscript=True)
+        self._script: dict[int, torch.jit.ScriptModule] = {}  # traced actors by graph row count (torchscript=True)
         self._shield_params = None
         self.primitive_mask = bool(getattr(policy, "masked", False)) if primitive_mask is None else bool(primitive_mask)
         if shield:
@@ -78,8 +78,7 @@ class PolicyController:
         self.keys = [k for k in ("self", "voxels", "nodes", "edges", "mask")]
         self.interventions = 0
         self._plan: dict = {}  # the env's planning keywords for the shield, set by reset
-        self._mask_kwargs: dict = {}  # the env's action semantics for masks computed here, set by reset
-        self._env_mask_config = MaskConfig()  # the config of the env's primitive_mask entry, set by reset
+        self._set_mask_semantics(None)
 
     def reset(self, env_info: Optional[dict] = None) -> None:
         self.interventions = 0
@@ -87,21 +86,23 @@ class PolicyController:
             from gym_uav_formation.shield import env_planning
 
             self._plan = env_planning(env_info)
-        self._mask_kwargs = dict(getattr((env_info or {}).get("env"), "mask_kwargs", {}))
-        self._env_mask_config = self._mask_kwargs.get("config", MaskConfig())
+        self._set_mask_semantics((env_info or {}).get("env"))
+
+    def _set_mask_semantics(self, env) -> None:
+        """The keywords of masks computed here (the env's action semantics, this controller's config)
+        and whether the env's ``primitive_mask`` entry is that mask (an env not given: the default config)."""
+        env_kwargs = dict(getattr(env, "mask_kwargs", {}))
+        self._read_env_entry = self.mask_config is None or self.mask_config == env_kwargs.get("config", MaskConfig())
+        self._mask_kwargs = env_kwargs if self.mask_config is None else {**env_kwargs, "config": self.mask_config}
 
     def _masks(self, observations: dict, agents: list[str], batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        env_entry = self.mask_config is None or self.mask_config == self._env_mask_config
-        if env_entry and all("primitive_mask" in observations[a] for a in agents):
+        if self._read_env_entry and all("primitive_mask" in observations[a] for a in agents):
             rows = np.stack([observations[a]["primitive_mask"] for a in agents])
         else:  # from the arrays already stacked for the network: the same numbers as observations_mask
             from gym_uav_formation.action_mask import primitive_mask
 
-            kwargs = dict(self._mask_kwargs)
-            if self.mask_config is not None:
-                kwargs["config"] = self.mask_config
             rows = primitive_mask(batch["self"][:, :3].numpy(), batch["voxels"].numpy(), batch["nodes"].numpy(),
-                                  batch["mask"].numpy(), **kwargs)
+                                  batch["mask"].numpy(), **self._mask_kwargs)
         return torch.as_tensor(rows)
 
     @torch.no_grad()
@@ -133,8 +134,6 @@ class PolicyController:
         m = real_rows(batch["mask"])
         rows = {"nodes": batch["nodes"][:, :m], "edges": batch["edges"][:, :m], "mask": batch["mask"][:, :m]}
         inputs = tuple(rows.get(k, batch[k]) for k in self.keys) + (mask,)
-        if self._script is None:
-            self._script = {}
         if m not in self._script:
             self._script[m] = torch.jit.freeze(torch.jit.trace(DeterministicActor(self.policy).eval(), inputs))
         k, refine = self._script[m](*inputs)

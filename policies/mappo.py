@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict
 from typing import Any, Optional
 
 import numpy as np
@@ -11,7 +10,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import DictRolloutBuffer
 
 from policies.anchor import AnchorPhase
-from policies.policy import GraphMAPPOPolicy, as_mask_config
+from policies.policy import GraphMAPPOPolicy, as_mask_config, mask_config_fields
 from policies.rollout_buffer import CompactDictRolloutBuffer
 
 # The seed paper's values (gamma, GAE lambda, Adam lr, clip); the rest follows official MAPPO
@@ -77,7 +76,7 @@ class MAPPO(PPO):
             except AttributeError:  # an env without the attribute: keep what the policy has
                 config = self.policy.mask_config
             self.policy.mask_config = config  # saved through policy_kwargs, which SB3 stores in the zip
-            self.policy_kwargs = {**self.policy_kwargs, "mask_config": None if config is None else asdict(config)}
+            self.policy_kwargs = {**self.policy_kwargs, "mask_config": mask_config_fields(config)}
         if getattr(self, "actor_lr_scale", 1.0) != 1.0:
             critic = self.critic_parameters()
             ids = {id(p) for p in critic}

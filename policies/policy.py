@@ -27,6 +27,11 @@ def as_mask_config(config: Optional[MaskConfig | dict]) -> Optional[MaskConfig]:
     raise TypeError(f"mask_config must be a MaskConfig, a dict of its fields or None, got {type(config).__name__}")
 
 
+def mask_config_fields(config: Optional[MaskConfig]) -> Optional[dict]:
+    """How checkpoints store a mask config (policy kwargs): its fields as a dict, or None."""
+    return None if config is None else asdict(config)
+
+
 class GraphMAPPOPolicy(ActorCriticPolicy):
     """Actor: local observation -> hybrid (primitive, refinement) distribution. Critic: local + global state.
 
@@ -121,7 +126,7 @@ class GraphMAPPOPolicy(ActorCriticPolicy):
         data.update(pi=self._pi, vf=self._vf, log_std_init=self._log_std_init, entropy_weights=self._entropy_weights,
                     value_norm=self.use_value_norm, use_primitive_mask=self._use_primitive_mask,
                     critic_detach=self._critic_detach,
-                    mask_config=None if self.mask_config is None else asdict(self.mask_config))
+                    mask_config=mask_config_fields(self.mask_config))
         for key in ("features_extractor_class", "share_features_extractor", "use_sde", "squash_output", "full_std",
                     "use_expln", "sde_net_arch", "log_std_init_"):
             data.pop(key, None)
