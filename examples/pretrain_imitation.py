@@ -28,6 +28,7 @@ from _curves import line_plot
 from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output_format
 from tqdm.auto import tqdm
 
+from gym_uav_formation.action_mask import MaskConfig
 from gym_uav_formation.baselines import IAPFController, VRBController
 from gym_uav_formation.rewards import RewardConfig
 from policies.controllers import PolicyController
@@ -61,6 +62,10 @@ class Config:
     student_shield: bool = False  # fly the student behind its collision shield (as it is deployed)
     tensorboard: str = ""  # also log the cloning fits to this TensorBoard directory (SB3's logger)
     progress: bool = False  # a progress bar over the cloning epochs
+    # the primitive mask of the env (gym_uav_formation.action_mask.MaskConfig): the student flies with it,
+    # and the checkpoint records it (as examples/train_mappo.py --mask-horizon/--mask-margin)
+    mask_horizon: float = 1.0  # s
+    mask_margin: float = 0.3  # m
 
 
 def parse() -> Config:
@@ -72,7 +77,8 @@ def parse() -> Config:
 
 
 def env_kwargs(cfg: Config) -> dict:
-    return dict(scenario=cfg.scenario, num_uavs=cfg.num_uavs, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s))
+    return dict(scenario=cfg.scenario, num_uavs=cfg.num_uavs, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s),
+                mask_config=MaskConfig(horizon=cfg.mask_horizon, margin=cfg.mask_margin))
 
 
 def main(cfg: Config) -> Path:

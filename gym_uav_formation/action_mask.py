@@ -135,6 +135,42 @@ def nominal_paths(velocity: np.ndarray, times: np.ndarray, *, library: Primitive
     return np.einsum("npsj,npaj->npsa", powers, coeffs)
 
 
+@functools.lru_cache(maxsize=16)
+def _common_radius(library: PrimitiveLibrary) -> Optional[float]:
+    """The endpoints' common distance ``d``, or None where they differ (then :func:`nominal_paths` is used)."""
+    norms = np.linalg.norm(_directions(library)[0], axis=1)
+    return float(norms.mean()) if np.ptp(norms) <= 1e-12 * max(1.0, float(norms.max())) else None
+
+
+def _hermite_paths(velocity: np.ndarray, times: np.ndarray, *, library: PrimitiveLibrary, bounds: RefinementBounds,
+                   limits: DynamicLimits, cruise_speed: float, radius: float) -> np.ndarray:
+    """:func:`nominal_paths` for a library whose endpoints share one distance (mean-speed timing), in a
+    dozen array operations: the cost of the mask is in call overhead, not arithmetic.
+
+    Every nominal segment of a UAV then has the same duration ``T = 2 d / (|v0| + |vT|)`` (clipped to
+    [0.5, 30] s), and with zero accelerations the quintic is ``p(t) = T h1(s) v0 + T h4(s) vT + h5(s) pT``
+    (quintic Hermite basis, ``s = min(t, T) / T``). Since ``vT`` and ``pT`` both point along the
+    primitive's direction, each path is ``a(t) v0 + b(t) dir_k`` with scalars ``a, b`` per UAV and time.
+    Equal to :func:`nominal_paths` to rounding (a test checks it).
+    """
+    _, dirs = _directions(library)
+    speed = np.linalg.norm(velocity, axis=-1)  # (N,)
+    s_t = np.minimum(_terminal_speed(velocity, bounds, cruise_speed), limits.max_speed)  # |clip_velocity(dir * s)|
+    v0 = limits.clip_velocity(velocity)
+    s_0 = np.minimum(speed, limits.max_speed)
+    total = s_0 + s_t
+    dur = np.where(total > 0, 2.0 * radius / np.where(total > 0, total, 1.0), np.inf)
+    dur = np.minimum(np.maximum(0.5, dur), 30.0)[:, None]  # nominal_duration's [t_min, t_max]
+    s = np.minimum(np.asarray(times, dtype=np.float64)[None, :], dur) / dur  # (N, S)
+    s3 = s ** 3
+    h1 = s + s3 * (-6.0 + s * (8.0 - 3.0 * s))
+    h4 = s3 * (-4.0 + s * (7.0 - 3.0 * s))
+    h5 = s3 * (10.0 + s * (-15.0 + 6.0 * s))
+    a = dur * h1
+    b = dur * h4 * s_t[:, None] + radius * h5
+    return a[:, None, :, None] * v0[:, None, None, :] + b[:, None, :, None] * dirs[None, :, None, :]
+
+
 def primitive_clearances(
     velocity: np.ndarray,
     voxels: np.ndarray,
@@ -169,8 +205,13 @@ def primitive_clearances(
     limits = resolve_limits(params)
     bounds = bounds or RefinementBounds.from_params(library=library, limits=limits)
     times = np.linspace(config.horizon / config.samples, config.horizon, config.samples)
-    pts = nominal_paths(velocity, times, library=library, bounds=bounds, params=limits, timing=timing,
-                        cruise_speed=config.cruise_speed)
+    radius = _common_radius(library)
+    if timing == "mean-speed" and radius is not None:
+        pts = _hermite_paths(velocity, times, library=library, bounds=bounds, limits=_limits(limits),
+                             cruise_speed=config.cruise_speed, radius=radius)
+    else:
+        pts = nominal_paths(velocity, times, library=library, bounds=bounds, params=limits, timing=timing,
+                            cruise_speed=config.cruise_speed)
     neighbours = others = None
     if config.neighbours and nodes is not None:
         nodes = np.asarray(nodes, dtype=np.float64)

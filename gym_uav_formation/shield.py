@@ -56,13 +56,29 @@ def eroded_depth(depth_channel: np.ndarray, config: SensorConfig, margin: float)
         p[:, r + nz:, r:r + ny] = d[:, -1:]
         p[:, :, :r] = p[:, :, r:r + 1]
         p[:, :, r + ny:] = p[:, :, r + ny - 1:r + ny]
-        q = p[:, 0:nz].copy()
-        for k in range(1, 2 * r + 1):
-            np.minimum(q, p[:, k:k + nz], out=q)
-        d = q[:, :, 0:ny].copy()
-        for k in range(1, 2 * r + 1):
-            np.minimum(d, q[:, :, k:k + ny], out=d)
+        d = _window_min(_window_min(p, 2 * r + 1, axis=1), 2 * r + 1, axis=2)
     return d - margin
+
+
+def _window_min(a: np.ndarray, width: int, axis: int) -> np.ndarray:
+    """Sliding minimum over ``width`` entries along ``axis`` (the output is ``width - 1`` shorter).
+
+    By doubling: minima over 2, 4, ... entries, then two overlapping windows of the largest power of
+    two; ``ceil(log2(width))`` operations instead of ``width - 1``, and exact (a min rounds nothing).
+    """
+    def part(x: np.ndarray, start: int, length: int) -> np.ndarray:
+        idx = [slice(None)] * x.ndim
+        idx[axis] = slice(start, start + length)
+        return x[tuple(idx)]
+
+    out_len = a.shape[axis] - width + 1
+    span, m = 1, a
+    while 2 * span <= width:
+        m = np.minimum(part(m, 0, m.shape[axis] - span), part(m, span, m.shape[axis] - span))
+        span *= 2
+    if span < width:
+        m = np.minimum(part(m, 0, out_len), part(m, width - span, out_len))
+    return part(m, 0, out_len)
 
 
 def point_clearance(points: np.ndarray, depth_m: np.ndarray, config: SensorConfig) -> np.ndarray:

@@ -63,6 +63,38 @@ def test_nominal_path_is_the_planners_reference_where_it_keeps_the_nominal_durat
     np.testing.assert_allclose(paths.reshape(n * p, -1, 3)[kept], ref.reshape(n * p, -1, 3)[kept], atol=1e-9)
 
 
+def test_the_masks_closed_form_paths_equal_the_quintic_paths():
+    # primitive_clearances uses the Hermite form (_hermite_paths); nominal_paths is the quintic reference
+    from gym_uav_formation.action_mask import _common_radius, _hermite_paths, _limits
+
+    rng = np.random.default_rng(3)
+    vel = np.concatenate([np.zeros((1, 3)), [[0.3, 0, 0]], rng.normal(0, 2.5, (60, 3)), rng.normal(0, 12, (8, 3))])
+    times = np.linspace(0.2, 2.0, 10)
+    radius = _common_radius(LIB)
+    assert radius == pytest.approx(LIB.radius)
+    for cruise in (0.0, 1.0):
+        ref = nominal_paths(vel, times, library=LIB, bounds=BOUNDS, params=PARAMS, cruise_speed=cruise)
+        got = _hermite_paths(vel, times, library=LIB, bounds=BOUNDS, limits=_limits(PARAMS), cruise_speed=cruise,
+                             radius=radius)
+        assert np.all(np.isfinite(got))  # hover to hover included (cruise 0: the 30 s segment)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-11)
+
+
+def test_the_fixture_clearances_equal_the_quintic_reference():
+    from gym_uav_formation.shield import path_clearance
+
+    data = np.load(FIXTURE)
+    cfg = MaskConfig(horizon=2.0)
+    times = np.linspace(cfg.horizon / cfg.samples, cfg.horizon, cfg.samples)
+    vel, vox = data["self"][None, :3].astype(np.float64), data["voxels"][None]
+    pts = nominal_paths(vel, times, library=LIB, bounds=BOUNDS, params=resolve_limits(None))
+    ref = path_clearance(pts, times, vox, margin=cfg.margin, config=CFG, neighbours=data["nodes"][None, 1:].astype(np.float64),
+                         neighbour_mask=data["mask"][None, 1:], neighbour_margin=cfg.neighbour_margin,
+                         neighbour_horizon=cfg.neighbour_horizon)
+    got = primitive_clearances(vel, vox, data["nodes"][None], data["mask"][None], config=cfg)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9)
+
+
 def test_nominal_refinement_keeps_the_pace_and_turns_to_the_primitive():
     vel = np.array([[2.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
     u = nominal_refinements(vel, LIB, BOUNDS, cruise_speed=1.0)

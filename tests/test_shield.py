@@ -28,6 +28,16 @@ def test_eroded_depth_matches_a_brute_force_min_filter():
     assert np.allclose(eroded_depth(img, CFG, 0.0), img * CFG.depth)
 
 
+@pytest.mark.parametrize("margin", [0.1, 0.15, 0.35, 0.45, 0.75])  # windows of 3, 5, 9, 11 and 17 cells
+def test_eroded_depth_is_exactly_the_brute_force_min_filter_for_every_window(margin):
+    rng = np.random.default_rng(1)
+    img = rng.random((2, CFG.nz, CFG.ny)).astype(np.float32)
+    r = int(np.ceil(margin / CFG.resolution - 1e-9))
+    pad = np.pad(img * np.float32(CFG.depth), ((0, 0), (r, r), (r, r)), mode="edge")
+    ref = np.stack([pad[:, k:k + CFG.nz, j:j + CFG.ny] for k in range(2 * r + 1) for j in range(2 * r + 1)]).min(axis=0)
+    assert np.array_equal(eroded_depth(img, CFG, margin), ref - margin)  # exact: a min rounds nothing
+
+
 def test_point_clearance_reads_the_right_column_and_treats_outside_as_free():
     depth = np.full((1, CFG.nz, CFG.ny), 5.0)
     depth[0, 20, 30] = 2.0  # the column at z = 2.5 - 2.05, y = 5 - 3.05
