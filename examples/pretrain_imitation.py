@@ -5,7 +5,10 @@
 
 Round 0 flies the expert only (unless ``--init`` gives a student already); each later round flies
 the current student (the expert acts with probability ``beta``, halved every round) and labels
-every visited state with the expert's action.
+every visited state with the expert's action. The student flies with its primitive mask
+(``--mask-horizon``, ``--mask-margin``), as it is deployed. ``--init <checkpoint> --dynamics pybullet``
+refines a trained policy in full physics (the campaign's DAgger stage,
+policies/pretrained/campaign/README.md).
 After each round the policy is re-fitted on everything collected so far. The expert reads the
 obstacle map; the student only gets its own observation (voxels, graph, self state).
 Writes <out>/final.zip (a MAPPO checkpoint), <out>/bc_log.json, <out>/config.json and the curve of the
