@@ -136,6 +136,13 @@ def nominal_paths(velocity: np.ndarray, times: np.ndarray, *, library: Primitive
 
 
 @functools.lru_cache(maxsize=16)
+def _sample_times(horizon: float, samples: int) -> np.ndarray:
+    times = np.linspace(horizon / samples, horizon, samples)
+    times.setflags(write=False)
+    return times
+
+
+@functools.lru_cache(maxsize=16)
 def _common_radius(library: PrimitiveLibrary) -> Optional[float]:
     """The endpoints' common distance ``d``, or None where they differ (then :func:`nominal_paths` is used)."""
     norms = np.linalg.norm(_directions(library)[0], axis=1)
@@ -204,7 +211,7 @@ def primitive_clearances(
     library = library or PrimitiveLibrary()
     limits = resolve_limits(params)
     bounds = bounds or RefinementBounds.from_params(library=library, limits=limits)
-    times = np.linspace(config.horizon / config.samples, config.horizon, config.samples)
+    times = _sample_times(config.horizon, config.samples)
     radius = _common_radius(library)
     if timing == "mean-speed" and radius is not None:
         pts = _hermite_paths(velocity, times, library=library, bounds=bounds, limits=_limits(limits),

@@ -46,18 +46,21 @@ def eroded_depth(depth_channel: np.ndarray, config: SensorConfig, margin: float)
 
     A min-filter over a square of half-width ``ceil(margin / resolution)`` cells, minus ``margin``.
     """
-    d = np.asarray(depth_channel, dtype=np.float32) * np.float32(config.depth)  # float32: the map's own precision
+    raw = np.asarray(depth_channel, dtype=np.float32)
+    scale = np.float32(config.depth)  # float32: the map's own precision
     r = int(np.ceil(max(margin, 0.0) / config.resolution - 1e-9))
-    if r > 0:  # separable min-filter with edge padding (the window's border is not an obstacle)
-        n, nz, ny = d.shape
-        p = np.empty((n, nz + 2 * r, ny + 2 * r), dtype=np.float32)  # filled by hand: np.pad costs more than the filter
-        p[:, r:r + nz, r:r + ny] = d
-        p[:, :r, r:r + ny] = d[:, :1]
-        p[:, r + nz:, r:r + ny] = d[:, -1:]
-        p[:, :, :r] = p[:, :, r:r + 1]
-        p[:, :, r + ny:] = p[:, :, r + ny - 1:r + ny]
-        d = _window_min(_window_min(p, 2 * r + 1, axis=1), 2 * r + 1, axis=2)
-    return d - margin
+    if r == 0:
+        return raw * scale - margin
+    # separable min-filter with edge padding (the window's border is not an obstacle)
+    n, nz, ny = raw.shape
+    p = np.empty((n, nz + 2 * r, ny + 2 * r), dtype=np.float32)  # filled by hand: np.pad costs more than the filter
+    d = np.multiply(raw, scale, out=p[:, r:r + nz, r:r + ny])  # scaled straight into the padded block
+    p[:, :r, r:r + ny] = d[:, :1]
+    p[:, r + nz:, r:r + ny] = d[:, -1:]
+    p[:, :, :r] = p[:, :, r:r + 1]
+    p[:, :, r + ny:] = p[:, :, r + ny - 1:r + ny]
+    out = _window_min(_window_min(p, 2 * r + 1, axis=1), 2 * r + 1, axis=2)
+    return np.subtract(out, margin, out=out)  # in place: out is the filter's own temporary (r >= 1)
 
 
 def _window_min(a: np.ndarray, width: int, axis: int) -> np.ndarray:
@@ -91,10 +94,14 @@ def point_clearance(points: np.ndarray, depth_m: np.ndarray, config: SensorConfi
     flat = pts.reshape(n, -1, 3)
     col = np.floor((config.width / 2 - flat[..., 1]) / config.resolution).astype(np.int64)
     row = np.floor((config.height / 2 - flat[..., 2]) / config.resolution).astype(np.int64)
-    inside = (col >= 0) & (col < config.ny) & (row >= 0) & (row < config.nz) & (flat[..., 0] >= 0) & (flat[..., 0] <= config.depth)
-    uav = np.broadcast_to(np.arange(n)[:, None], col.shape)
-    depth = depth_m[uav, np.clip(row, 0, config.nz - 1), np.clip(col, 0, config.ny - 1)]
-    out = np.where(inside, depth - flat[..., 0], np.inf)
+    x = flat[..., 0]
+    # 0 <= i < n as one unsigned comparison (a negative index wraps to a huge one)
+    inside = (col.view(np.uint64) < config.ny) & (row.view(np.uint64) < config.nz) & (x >= 0) & (x <= config.depth)
+    np.clip(row, 0, config.nz - 1, out=row)
+    np.clip(col, 0, config.ny - 1, out=col)
+    cells = (np.arange(n)[:, None] * config.nz + row) * config.ny + col  # flat index into (N, nz, ny)
+    depth = np.ravel(depth_m)[cells]
+    out = np.where(inside, depth - x, np.inf)
     return out.reshape(pts.shape[:-1])
 
 
@@ -194,9 +201,11 @@ def _neighbour_clearance(pts: np.ndarray, times: np.ndarray, neighbours: np.ndar
         return np.full(pts.shape[:2], np.inf)
     early = times <= horizon + 1e-9
     pred = nb[:, :, None, :3] + nb[:, :, None, 3:6] * times[None, None, early, None]  # (N, M, S', 3)
-    gap = np.linalg.norm(pts[:, :, None, early, :] - pred[:, None], axis=-1)  # (N, P, M, S')
-    gap = np.where(real[:, None, :, None], gap, np.inf)
-    return gap.min(axis=(2, 3)) - margin
+    pred[~real] = np.inf  # rows that are padding are infinitely far
+    diff = pts[:, :, None, early, :] - pred[:, None]  # (N, P, M, S', 3)
+    # the squared distance as np.linalg.norm sums it; sqrt after the min (monotone, so the same numbers)
+    gap2 = np.add.reduce(diff * diff, axis=-1).min(axis=(2, 3))
+    return np.sqrt(gap2) - margin
 
 
 def env_planning(env_info: Optional[dict]) -> dict:
