@@ -91,8 +91,9 @@ def main(cfg: Config) -> Path:
     (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
     venv = make_formation_vec_env(1, seed=cfg.seed, **env_kwargs(cfg))  # gives the model its spaces
     policy_kwargs = dict(features_extractor_kwargs=dict(voxel_preset=cfg.voxel_preset))
-    # from_weights: a checkpoint from before the env's primitive_mask entry loads too
-    model = (MAPPO.from_weights(cfg.init, venv, seed=cfg.seed) if cfg.init
+    # from_weights: a checkpoint from before the env's primitive_mask entry loads too; keep_progress:
+    # the result resumes the PPO run of --init (its step count and optimizer groups)
+    model = (MAPPO.from_weights(cfg.init, venv, seed=cfg.seed, keep_progress=True) if cfg.init
              else MAPPO(venv, seed=cfg.seed, device="cpu", policy_kwargs=policy_kwargs))
     formats = [make_output_format("stdout", str(out)), CSVOutputFormat(str(out / "progress.csv"))]
     if cfg.tensorboard:

@@ -34,7 +34,7 @@ from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
-from gym_uav_formation.planning.feasibility import nominal_duration, resolve_limits
+from gym_uav_formation.planning.feasibility import T_MAX, T_MIN, nominal_duration, resolve_limits
 from gym_uav_formation.planning.limits import DynamicLimits
 from gym_uav_formation.planning.primitives import PrimitiveLibrary, RefinementBounds
 from gym_uav_formation.planning.quintic import quintic_coefficients
@@ -167,7 +167,7 @@ def _hermite_paths(velocity: np.ndarray, times: np.ndarray, *, library: Primitiv
     s_0 = np.minimum(speed, limits.max_speed)
     total = s_0 + s_t
     dur = np.where(total > 0, 2.0 * radius / np.where(total > 0, total, 1.0), np.inf)
-    dur = np.minimum(np.maximum(0.5, dur), 30.0)[:, None]  # nominal_duration's [t_min, t_max]
+    dur = np.minimum(np.maximum(T_MIN, dur), T_MAX)[:, None]  # nominal_duration's default bounds
     s = np.minimum(np.asarray(times, dtype=np.float64)[None, :], dur) / dur  # (N, S)
     s3 = s ** 3
     h1 = s + s3 * (-6.0 + s * (8.0 - 3.0 * s))

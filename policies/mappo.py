@@ -94,19 +94,27 @@ class MAPPO(PPO):
                 transforms={"voxels": (fe.pool_voxels_numpy, fe.pooled_voxel_shape)})
 
     @classmethod
-    def from_weights(cls, path: str, env, policy_overrides: Optional[dict] = None, **kwargs: Any) -> "MAPPO":
+    def from_weights(cls, path: str, env, policy_overrides: Optional[dict] = None, keep_progress: bool = False,
+                     **kwargs: Any) -> "MAPPO":
         """A new model on ``env`` with the architecture (policy kwargs) and the policy weights of checkpoint ``path``.
 
         Unlike :meth:`load`, the observation space may differ in entries the networks do not read
         (``primitive_mask``, added after the imitation checkpoint was trained), and the optimizer,
         the step count and the hyperparameters (``kwargs``) start fresh. ``policy_overrides`` update
         the checkpoint's policy kwargs with keywords that add no parameters (``critic_detach``).
+        ``keep_progress`` keeps the checkpoint's step count and ``actor_lr_scale`` (the shape of its
+        optimizer), so that a PPO ``--resume`` from the new model's saves continues that run (the
+        campaign's DAgger stage between PPO chunks); the Adam state still starts empty.
         """
         from stable_baselines3.common.save_util import load_from_zip_file
 
         data, params, _ = load_from_zip_file(path, device="cpu")
+        if keep_progress:
+            kwargs = {"actor_lr_scale": data.get("actor_lr_scale", 1.0), **kwargs}
         model = cls(env, device="cpu", policy_kwargs={**data["policy_kwargs"], **(policy_overrides or {})}, **kwargs)
         model.policy.load_state_dict(params["policy"], strict=True)
+        if keep_progress:
+            model.num_timesteps = int(data.get("num_timesteps", 0))
         return model
 
     def _ratio_deviation(self) -> float:

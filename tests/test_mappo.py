@@ -326,3 +326,21 @@ def test_checkpoints_record_the_training_mask_and_deployment_computes_it(tmp_pat
         as_mask_config(2.0)
     with pytest.raises(TypeError, match="mask_config"):
         load_policy(tmp_path / "m.zip", mask_config={"horizon": 2.0})
+
+
+def test_from_weights_keeps_the_runs_progress_only_when_asked(tmp_path):
+    # the campaign's DAgger stage refines a PPO checkpoint; keep_progress lets PPO resume from the result
+    venv = make_formation_vec_env(1, seed=0, **{**EASY, "num_uavs": 2, "max_steps": 8})
+    model = MAPPO(venv, n_steps=8, batch_size=16, n_epochs=1, seed=0, actor_lr_scale=0.1)
+    model.num_timesteps = 12345
+    model.save(tmp_path / "run.zip")
+    kept = MAPPO.from_weights(str(tmp_path / "run.zip"), venv, keep_progress=True)
+    fresh = MAPPO.from_weights(str(tmp_path / "run.zip"), venv)
+    assert (kept.num_timesteps, kept.actor_lr_scale, len(kept.policy.optimizer.param_groups)) == (12345, 0.1, 2)
+    assert (fresh.num_timesteps, fresh.actor_lr_scale, len(fresh.policy.optimizer.param_groups)) == (0, 1.0, 1)
+    kept.save(tmp_path / "kept.zip")
+    resumed = MAPPO.load(tmp_path / "kept.zip", env=venv, device="cpu")  # what train_mappo --resume does
+    assert (resumed.num_timesteps, resumed.actor_lr_scale) == (12345, 0.1)
+    for a, b in zip(resumed.policy.parameters(), model.policy.parameters()):
+        assert torch.equal(a, b)
+    venv.close()

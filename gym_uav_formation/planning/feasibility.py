@@ -66,7 +66,7 @@ from gym_uav_formation.planning.limits import DynamicLimits
 from gym_uav_formation.planning.quintic import QuinticTrajectory, _as_durations, _as_states, quintic_coefficients
 from gym_uav_formation.sim.crazyflie import CrazyflieParams
 
-__all__ = ["REST_ACCEL_PEAK", "TIMINGS", "check_limits", "make_feasible_trajectory",
+__all__ = ["REST_ACCEL_PEAK", "TIMINGS", "T_MAX", "T_MIN", "check_limits", "make_feasible_trajectory",
            "nominal_duration", "resolve_limits", "sampled_peaks"]
 
 REST_ACCEL_PEAK = 10.0 / np.sqrt(3.0)
@@ -75,6 +75,9 @@ REST_ACCEL_PEAK = 10.0 / np.sqrt(3.0)
 
 TIMINGS = ("mean-speed", "nominal")
 """The timing rules of :func:`nominal_duration` (module doc, step 3)."""
+
+T_MIN, T_MAX = 0.5, 30.0
+"""Default bounds [s] of a segment's duration (:func:`nominal_duration`, :func:`make_feasible_trajectory`)."""
 
 
 def resolve_limits(params: CrazyflieParams | DynamicLimits | None = None) -> DynamicLimits:
@@ -173,8 +176,8 @@ def nominal_duration(
     vT: np.ndarray | None = None,
     timing: str = "mean-speed",
     nominal_speed_frac: float = 0.5,
-    t_min: float = 0.5,
-    t_max: float = 30.0,
+    t_min: float = T_MIN,
+    t_max: float = T_MAX,
 ) -> np.ndarray:
     """Nominal segment duration ``T0`` (N,) [s] of displacements (N, 3) [m] (step 3 of the module doc).
 
@@ -214,8 +217,8 @@ def make_feasible_trajectory(
     duration: np.ndarray | float | None = None,
     timing: str = "mean-speed",
     nominal_speed_frac: float = 0.5,
-    t_min: float = 0.5,
-    t_max: float = 30.0,
+    t_min: float = T_MIN,
+    t_max: float = T_MAX,
     n_candidates: int = 32,
     n_samples: int = 64,
     sample_margin: float = 0.01,
