@@ -11,7 +11,8 @@ refines a trained policy in full physics (the campaign's DAgger stage,
 policies/pretrained/campaign/README.md).
 After each round the policy is re-fitted on everything collected so far. The expert reads the
 obstacle map; the student only gets its own observation (voxels, graph, self state).
-Writes <out>/final.zip (a MAPPO checkpoint), <out>/bc_log.json, <out>/config.json and the curve of the
+Writes <out>/final.zip (a MAPPO checkpoint), <out>/dataset.npz (every labelled sample, which
+``--data`` of a later run starts from), <out>/bc_log.json, <out>/config.json and the curve of the
 behaviour-cloning fits: <out>/bc_progress.csv (one row per epoch) and <out>/training_curve.png;
 SB3's logger writes the same per epoch to <out>/progress.csv (and ``--tensorboard DIR``).
 """
@@ -32,35 +33,40 @@ from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output
 from tqdm.auto import tqdm
 
 from gym_uav_formation.action_mask import MaskConfig
-from gym_uav_formation.baselines import IAPFController, VRBController
+from gym_uav_formation.baselines import IAPFController, SlotPlannerController, VRBController
 from gym_uav_formation.rewards import RewardConfig
 from policies.controllers import PolicyController
 from policies.imitation import Dataset, behaviour_clone, collect
 from policies.mappo import MAPPO
 from policies.vec_env import make_formation_vec_env
 
-EXPERTS = {"iapf": IAPFController, "vrb": VRBController}
+EXPERTS = {"iapf": IAPFController, "vrb": VRBController, "slot-planner": SlotPlannerController}
 
 
 @dataclass
 class Config:
-    scenario: str = "paper-medium"
+    scenario: str = "paper-medium"  # or a comma list (e.g. paper-low,paper-medium,paper-high): episode i flies the i-th, cyclically
     num_uavs: int = 6
     dynamics: str = "kinematic"
+    max_steps: int = 400  # decisions per episode at most (the env's default; the course usually ends first)
     expert: str = "iapf"
     expert_obstacle_margin: float = 0.4  # clearances [m] the expert's primitive choice keeps (larger = more cautious)
     expert_neighbour_margin: float = 0.5
+    expert_repulsion: float = 1.5  # IAPF's obstacle repulsion gain [m^3/s] (IAPFController.repulsion; the baseline's default 1.5)
     episodes: int = 12  # per round
-    rounds: int = 3  # round 0 = expert only, then DAgger rounds
+    rounds: int = 3  # round 0 = expert only, then DAgger rounds; 0 with --data: one fit on those samples, no flights
     beta: float = 0.5  # expert probability in round 1, halved every later round
     epochs: int = 4  # behaviour-cloning epochs after each round
     batch_size: int = 256
     learning_rate: float = 3e-4
+    bc_loss: str = "nll"  # or "ce-mse": the primitive's cross-entropy + refine_weight x the refinement mean's squared error
+    refine_weight: float = 10.0  # of "ce-mse" (policies.imitation.behaviour_clone)
     seed: int = 1000  # episode seeds start here (evaluation uses 0-9)
     out: str = "runs/bc"
     torch_threads: int = 2
     lambda_s: float = 0.1  # the same reward as examples/train_mappo.py (the paper's weight on the scaled snap), for the value targets
     init: str = ""  # start from this checkpoint instead of a fresh policy
+    data: str = ""  # start from the samples of this file (an earlier run's <out>/dataset.npz): DAgger aggregates across runs
     voxel_preset: str = "paper"  # voxel front end of a fresh policy (policies.features.VOXEL_PRESETS), as train_mappo.py
     student_shield: bool = False  # fly the student behind its collision shield (as it is deployed)
     tensorboard: str = ""  # also log the cloning fits to this TensorBoard directory (SB3's logger)
@@ -69,6 +75,7 @@ class Config:
     # and the checkpoint records it (as examples/train_mappo.py --mask-horizon/--mask-margin)
     mask_horizon: float = 1.0  # s
     mask_margin: float = 0.3  # m
+    mask_open_far_face: bool = False  # free depth columns do not block beyond range - margin (MaskConfig.open_far_face)
 
 
 def parse() -> Config:
@@ -76,12 +83,28 @@ def parse() -> Config:
     cfg = Config(**vars(ap.parse_args()))
     if cfg.expert not in EXPERTS:
         ap.error(f"--expert must be one of {sorted(EXPERTS)}")
+    if cfg.bc_loss not in ("nll", "ce-mse"):
+        ap.error(f"--bc-loss must be 'nll' or 'ce-mse', got {cfg.bc_loss!r}")
+    if cfg.rounds < 0 or (cfg.rounds == 0 and not cfg.data):
+        ap.error("--rounds must be >= 1, or 0 with --data (a fit on saved samples)")
+    if cfg.expert != "iapf" and cfg.expert_repulsion != Config.expert_repulsion:
+        ap.error("--expert-repulsion is a gain of the iapf expert")
+    from gym_uav_formation.envs import SCENARIOS
+
+    unknown = [s for s in scenarios(cfg) if s not in SCENARIOS]
+    if unknown or not scenarios(cfg):
+        ap.error(f"--scenario: unknown {unknown or cfg.scenario!r}; choose from {sorted(SCENARIOS)}")
     return cfg
 
 
-def env_kwargs(cfg: Config) -> dict:
-    return dict(scenario=cfg.scenario, num_uavs=cfg.num_uavs, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s),
-                mask_config=MaskConfig(horizon=cfg.mask_horizon, margin=cfg.mask_margin))
+def scenarios(cfg: Config) -> list[str]:
+    return [s.strip() for s in cfg.scenario.split(",") if s.strip()]
+
+
+def env_kwargs(cfg: Config, scenario: str = "") -> dict:
+    return dict(scenario=scenario or scenarios(cfg)[0], num_uavs=cfg.num_uavs, max_steps=cfg.max_steps, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s),
+                mask_config=MaskConfig(horizon=cfg.mask_horizon, margin=cfg.mask_margin,
+                                                      open_far_face=cfg.mask_open_far_face))
 
 
 def main(cfg: Config) -> Path:
@@ -99,8 +122,10 @@ def main(cfg: Config) -> Path:
     if cfg.tensorboard:
         formats.append(make_output_format("tensorboard", cfg.tensorboard))
     logger = Logger(str(out), formats)
-    bar = tqdm(total=cfg.rounds * cfg.epochs, unit="epoch", disable=not cfg.progress)
-    data, log = Dataset(), []
+    bar = tqdm(total=max(cfg.rounds, 1) * cfg.epochs, unit="epoch", disable=not cfg.progress)
+    data, log = (Dataset.load(cfg.data) if cfg.data else Dataset()), []
+    if cfg.data:
+        print(f"{len(data)} samples from {cfg.data}", flush=True)
     t0 = time.time()
     first_student_round = 0 if cfg.init else 1
     for rnd in range(cfg.rounds):
@@ -112,23 +137,22 @@ def main(cfg: Config) -> Path:
             keys = ("tracking_error_m", "collision_rate_pct", "formation_error_pct")
             print(f"round {rnd} seed {seed}: " + ", ".join(f"{k} {metrics.get(k, float('nan')):.3g}" for k in keys), flush=True)
 
+        gains = dict(repulsion=cfg.expert_repulsion) if cfg.expert == "iapf" else {}
         expert = functools.partial(EXPERTS[cfg.expert], obstacle_margin=cfg.expert_obstacle_margin,
-                                   neighbour_margin=cfg.expert_neighbour_margin)
-        collect(env_kwargs(cfg), expert, seeds, student=student, beta=beta, rng_seed=cfg.seed + rnd,
-                dataset=data, progress=progress)
+                                   neighbour_margin=cfg.expert_neighbour_margin, **gains)
+        names = scenarios(cfg)
+        for j, name in enumerate(names):  # episode i of the round flies scenario i mod len(names)
+            collect(env_kwargs(cfg, name), expert, list(seeds)[j::len(names)], student=student, beta=beta,
+                    rng_seed=cfg.seed + rnd + 1000 * j, dataset=data, progress=progress)
         print(f"round {rnd}: {len(data)} samples after {time.time() - t0:.0f} s; fitting", flush=True)
-        def log_epoch(epoch: int, row: dict, rnd: int = rnd) -> None:
-            for k, v in row.items():
-                logger.record(f"bc/{k}", v)
-            logger.record("bc/round", rnd)
-            logger.record("bc/samples", len(data))
-            logger.dump(step=rnd * cfg.epochs + epoch)
-            bar.update(1)
-
-        hist = behaviour_clone(model.policy, data, epochs=cfg.epochs, batch_size=cfg.batch_size,
-                               learning_rate=cfg.learning_rate, seed=cfg.seed + rnd, log=log_epoch)
+        hist = fit(model, data, cfg, rnd, epoch_logger(logger, bar, rnd, cfg.epochs, len(data)))
         log.append({"round": rnd, "beta": beta, "samples": len(data), "epochs": hist, "elapsed_s": time.time() - t0})
         model.save(out / f"round{rnd}.zip")
+        data.save(out / "dataset.npz")  # every sample so far, for --data of the next run
+        (out / "bc_log.json").write_text(json.dumps(log, indent=1))
+    if cfg.rounds == 0:  # a refit of saved samples
+        hist = fit(model, data, cfg, 0, epoch_logger(logger, bar, 0, cfg.epochs, len(data)))
+        log.append({"round": 0, "beta": float("nan"), "samples": len(data), "epochs": hist, "elapsed_s": time.time() - t0})
         (out / "bc_log.json").write_text(json.dumps(log, indent=1))
     bar.close()
     logger.close()
@@ -137,6 +161,25 @@ def main(cfg: Config) -> Path:
     write_curve(log, out)
     print(f"wrote {out}/final.zip after {time.time() - t0:.0f} s")
     return out / "final.zip"
+
+
+def epoch_logger(logger: Logger, bar, rnd: int, epochs: int, samples: int):
+    """The per-epoch callback of a fit: SB3's logger (stdout, CSV, TensorBoard) and the progress bar."""
+    def log_epoch(epoch: int, row: dict) -> None:
+        for k, v in row.items():
+            logger.record(f"bc/{k}", v)
+        logger.record("bc/round", rnd)
+        logger.record("bc/samples", samples)
+        logger.dump(step=rnd * epochs + epoch)
+        bar.update(1)
+    return log_epoch
+
+
+def fit(model: MAPPO, data: Dataset, cfg: Config, rnd: int, log_epoch) -> list[dict]:
+    """Behaviour cloning of ``model``'s policy on every sample so far (the config's loss and schedule)."""
+    return behaviour_clone(model.policy, data, epochs=cfg.epochs, batch_size=cfg.batch_size,
+                           learning_rate=cfg.learning_rate, seed=cfg.seed + rnd, loss=cfg.bc_loss,
+                           refine_weight=cfg.refine_weight, log=log_epoch)
 
 
 def write_curve(log: list[dict], out: Path) -> None:

@@ -91,6 +91,7 @@ class Config:
     # records them in its checkpoints, and deployment computes the same mask
     mask_horizon: float = 1.0  # s
     mask_margin: float = 0.3  # m
+    mask_open_far_face: bool = False  # free depth columns do not block beyond range - margin (MaskConfig.open_far_face)
 
 
 def parse() -> Config:
@@ -103,7 +104,8 @@ def make_env(cfg: Config, seed: Optional[int] = None):
                                   num_uavs=cfg.num_uavs, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s),
                                   collision_terminates=cfg.collision_terminates, collision_penalty=cfg.collision_penalty,
                                   crash_penalty=cfg.crash_penalty,
-                                  mask_config=MaskConfig(horizon=cfg.mask_horizon, margin=cfg.mask_margin))
+                                  mask_config=MaskConfig(horizon=cfg.mask_horizon, margin=cfg.mask_margin,
+                                                      open_far_face=cfg.mask_open_far_face))
 
 
 def resume_path(cfg: Config) -> str:

@@ -61,6 +61,10 @@ class MaskConfig:
         neighbours: also test the other UAVs of ``nodes`` (constant velocity).
         neighbour_margin: distance kept from them [m].
         neighbour_horizon: look-ahead of the neighbour test [s] (they replan too).
+        open_far_face: a free depth column (its ray hit nothing within range) does not block path
+            points beyond ``range - margin``. Off (the default, and every policy before the sixth
+            session): the window's far face, eroded by ``margin``, reads as a wall, which with a 2 s
+            horizon closes the forward primitives above about 2.4 m/s for no obstacle at all.
     """
 
     horizon: float = 1.0
@@ -70,6 +74,7 @@ class MaskConfig:
     neighbours: bool = True
     neighbour_margin: float = 0.4
     neighbour_horizon: float = 0.5
+    open_far_face: bool = False
 
     def __post_init__(self) -> None:
         for name in ("horizon", "neighbour_horizon"):
@@ -228,7 +233,7 @@ def primitive_clearances(
         others = None if node_mask is None else np.asarray(node_mask)[:, 1:]
     return path_clearance(pts, times, voxels, margin=config.margin, config=sensor, neighbours=neighbours,
                           neighbour_mask=others, neighbour_margin=config.neighbour_margin,
-                          neighbour_horizon=config.neighbour_horizon)
+                          neighbour_horizon=config.neighbour_horizon, open_far_face=config.open_far_face)
 
 
 def mask_from_clearance(clearance: np.ndarray) -> np.ndarray:

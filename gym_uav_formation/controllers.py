@@ -10,7 +10,8 @@ A *controller* drives every UAV of a :class:`~gym_uav_formation.envs.FormationTr
 
 :func:`make_controller` builds one from a *spec*:
 
-- a built-in name (:data:`BUILTIN`: ``random``, ``fly-at-target``, ``iapf``, ``vrb``, ``leader``);
+- a built-in name (:data:`BUILTIN`: ``random``, ``fly-at-target``, ``iapf``, ``vrb``, ``leader``, and
+  ``slot-planner``, the privileged DAgger teacher);
 - the name of an entry point in the group :data:`ENTRY_POINT_GROUP` of any installed distribution,
   e.g. in its ``pyproject.toml``::
 
@@ -63,6 +64,7 @@ BUILTIN: dict[str, str] = {
     "iapf": "gym_uav_formation.baselines.iapf:IAPFController",
     "vrb": "gym_uav_formation.baselines.vrb:VRBController",
     "leader": "gym_uav_formation.baselines.leader:LeaderFollowerController",
+    "slot-planner": "gym_uav_formation.baselines.slot_planner:SlotPlannerController",
 }
 
 SHIELD_SUFFIX = "+shield"

@@ -41,12 +41,18 @@ from gym_uav_formation.sim.crazyflie import CrazyflieParams, load_crazyflie
 __all__ = ["eroded_depth", "path_clearance", "point_clearance", "primitive_clearance", "shield_choice", "ShieldedController"]
 
 
-def eroded_depth(depth_channel: np.ndarray, config: SensorConfig, margin: float) -> np.ndarray:
+def eroded_depth(depth_channel: np.ndarray, config: SensorConfig, margin: float,
+                 open_far_face: bool = False) -> np.ndarray:
     """(N, nz, ny) depth channel in [0, 1] -> (N, nz, ny) metres to the nearest obstacle face within ``margin``.
 
     A min-filter over a square of half-width ``ceil(margin / resolution)`` cells, minus ``margin``.
+    ``open_far_face``: a column whose ray hit nothing within range (depth 1) reads ``+inf``, not the
+    range, so the window's far face is not eroded into a wall ``margin`` in front of it; a column
+    within the filter's reach of a hit still reads that hit.
     """
     raw = np.asarray(depth_channel, dtype=np.float32)
+    if open_far_face:
+        raw = np.where(raw >= 1.0, np.float32(np.inf), raw)
     scale = np.float32(config.depth)  # float32: the map's own precision
     r = int(np.ceil(max(margin, 0.0) / config.resolution - 1e-9))
     if r == 0:
@@ -170,14 +176,16 @@ def path_clearance(
     neighbour_mask: Optional[np.ndarray] = None,
     neighbour_margin: float = 0.4,
     neighbour_horizon: float = 0.5,
+    open_far_face: bool = False,
 ) -> np.ndarray:
     """Worst clearance (m) of sampled heading-frame paths: points (N, P, S, 3) at ``times`` (S,) -> (N, P).
 
     Steps 3 and the neighbour test of the module docstring; :func:`primitive_clearance` and
-    :mod:`gym_uav_formation.action_mask` score their paths with it.
+    :mod:`gym_uav_formation.action_mask` score their paths with it. ``open_far_face``: see
+    :func:`eroded_depth`.
     """
     n = points.shape[0]
-    depth = eroded_depth(voxels[:, 0], config, margin)
+    depth = eroded_depth(voxels[:, 0], config, margin, open_far_face)
     clear = point_clearance(points, depth, config).min(axis=-1)
     blind = ~np.asarray(voxels).reshape(n, -1).any(axis=1)  # no map at all: nothing to check against
     clear[blind] = np.inf

@@ -55,6 +55,25 @@ class Dataset:
         self.actions.append(np.stack(actions).astype(np.float32))
         self.returns.append(ret.astype(np.float32))
 
+    def save(self, path) -> None:
+        """Write every sample to one ``.npz`` (uncompressed; voxels stay uint8)."""
+        np.savez(path, **self.arrays())
+
+    @classmethod
+    def load(cls, path) -> "Dataset":
+        """A dataset holding the samples of a file written by :meth:`save` (more can be added)."""
+        with np.load(path) as f:
+            missing = [k for k in OBS_KEYS + ("state", "actions", "returns") if k not in f.files]
+            if missing:
+                raise ValueError(f"{path} is not a saved Dataset: it lacks {missing}")
+            data = cls()
+            for k in OBS_KEYS:
+                data.obs[k].append(f[k])
+            data.state.append(f["state"])
+            data.actions.append(f["actions"])
+            data.returns.append(f["returns"])
+        return data
+
     def arrays(self) -> dict[str, np.ndarray]:
         if not self.actions:
             raise ValueError("the dataset is empty")
@@ -133,13 +152,22 @@ def _batch(arrays: dict[str, np.ndarray], idx: np.ndarray) -> dict[str, torch.Te
 
 def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: int = 5, batch_size: int = 256,
                     learning_rate: float = 3e-4, value_coef: float = 0.5, fit_value: bool = True, seed: int = 0,
+                    loss: str = "nll", refine_weight: float = 10.0,
                     log: Optional[Callable[[int, dict], None]] = None) -> list[dict]:
     """Fit ``policy`` (a :class:`~policies.policy.GraphMAPPOPolicy`) to the expert actions in ``data``.
 
-    Minimises ``-log pi(a | o)`` (primitive and refinement) and, with ``fit_value``, adds
-    ``value_coef`` times the MSE of the value head on ValueNorm-normalized returns. Returns per-epoch
-    means of the losses and the primitive accuracy of the deterministic action.
+    ``loss="nll"`` minimises ``-log pi(a | o)`` (primitive and refinement). ``loss="ce-mse"``
+    minimises the primitive's cross-entropy plus ``refine_weight`` times the squared error of the
+    expert primitive's refinement mean, which is what the deterministic controller flies; the
+    Gaussian's ``log_std`` is left as it is. Why: at the campaign's ``log_std`` of -3 the refinement
+    part of the NLL is about 20 nats with gradients ``1 / sigma^2`` = 400 times its error, so under
+    gradient clipping the primitive's logits barely move (the primitive accuracy stays flat over
+    epochs). With ``fit_value``, either adds ``value_coef`` times the MSE of the value head on
+    ValueNorm-normalized returns. Returns per-epoch means of the losses and the primitive accuracy
+    of the deterministic action.
     """
+    if loss not in ("nll", "ce-mse"):
+        raise ValueError(f"loss must be 'nll' or 'ce-mse', got {loss!r}")
     arrays = data.arrays() if isinstance(data, Dataset) else data
     n = len(arrays["actions"])
     if n == 0:
@@ -153,7 +181,7 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
     policy.set_training_mode(True)
     for epoch in range(epochs):
         order = gen.permutation(n)
-        sums = {"nll": 0.0, "value_loss": 0.0, "primitive_accuracy": 0.0}
+        sums = {"nll": 0.0, "primitive_ce": 0.0, "refine_mse": 0.0, "value_loss": 0.0, "primitive_accuracy": 0.0}
         for start in range(0, n, batch_size):
             idx = order[start:start + batch_size]
             obs = _batch(arrays, idx)
@@ -161,22 +189,26 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
             features = policy.extract_features(obs)
             latent_pi, latent_vf = policy.mlp_extractor(features)
             dist = policy._get_action_dist_from_latent(latent_pi)
-            nll = -dist.log_prob(actions).mean()
-            loss = nll
+            lp_d, lp_p = dist.log_prob_parts(actions)
+            nll, ce = -(lp_d + lp_p).mean(), -lp_d.mean()
+            mse = ((actions[:, 1:] - dist.refine_mean(dist.primitive_index(actions))) ** 2).sum(dim=-1).mean()
+            total = nll if loss == "nll" else ce + refine_weight * mse
             if fit_value:
                 target = returns[idx]
                 if policy.use_value_norm:
                     target = policy.value_normalizer.normalize(target)
                 value_loss = torch.nn.functional.mse_loss(policy.value_net(latent_vf).flatten(), target)
-                loss = loss + value_coef * value_loss
+                total = total + value_coef * value_loss
                 sums["value_loss"] += float(value_loss.detach()) * len(idx)
             optim.zero_grad()
-            loss.backward()
+            total.backward()
             torch.nn.utils.clip_grad_norm_(policy.parameters(), 10.0)
             optim.step()
             with torch.no_grad():
                 acc = (dist.distribution.probs.argmax(dim=1) == actions[:, 0].long()).float().mean()
             sums["nll"] += float(nll.detach()) * len(idx)
+            sums["primitive_ce"] += float(ce.detach()) * len(idx)
+            sums["refine_mse"] += float(mse.detach()) * len(idx)
             sums["primitive_accuracy"] += float(acc) * len(idx)
         row = {k: v / n for k, v in sums.items()}
         history.append(row)

@@ -119,6 +119,19 @@ def test_open_window_allows_everything_and_an_obstacle_ahead_left_closes_the_lef
         np.testing.assert_array_equal(mask[azimuth < -0.1], 1)  # every right turn
 
 
+def test_the_far_face_closes_fast_forward_primitives_unless_open():
+    """2 s at 3 m/s ends past the window's eroded far face (4.7 m): closed by default, open with open_far_face;
+    a face 3 m ahead closes the straight primitive either way."""
+    vel, straight = np.array([[3.0, 0.0, 0.0]]), int(np.argmin(np.abs(LIB.angles(np.arange(15))).sum(axis=0)))
+    wall, opened = MaskConfig(horizon=2.0), MaskConfig(horizon=2.0, open_far_face=True)
+    assert primitive_mask(vel, _open_map(), config=wall)[0, straight] == 0
+    assert primitive_mask(vel, _open_map(), config=opened).tolist() == [[1] * 15]
+    vox = _open_map()
+    vox[0, 0, 20:30, 45:55] = 3.0 / CFG.depth  # a face 3 m ahead, across the heading
+    for cfg in (wall, opened):
+        assert primitive_mask(vel, vox, config=cfg)[0, straight] == 0
+
+
 def test_a_mask_is_never_empty_and_keeps_the_clearest():
     clear = np.array([[-3.0, -0.5, -2.0], [1.0, -1.0, 0.5]])
     np.testing.assert_array_equal(mask_from_clearance(clear), [[0, 1, 0], [1, 0, 1]])

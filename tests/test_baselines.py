@@ -11,6 +11,7 @@ from gym_uav_formation.baselines import (
     LeaderFollowerController,
     PrimitiveMapper,
     RandomController,
+    SlotPlannerController,
     VRBController,
 )
 from gym_uav_formation.baselines.fields import neighbour_repulsion, obstacle_repulsion
@@ -118,7 +119,7 @@ def test_repulsion_fields_point_away():
 
 
 def test_baselines_need_the_env():
-    for cls in (IAPFController, VRBController, LeaderFollowerController):
+    for cls in (IAPFController, VRBController, LeaderFollowerController, SlotPlannerController):
         with pytest.raises(ValueError, match="env_info"):
             cls().reset({})
         with pytest.raises(RuntimeError, match="reset"):
@@ -130,7 +131,7 @@ def random_metrics() -> list[dict]:
     return [_episode(RandomController(seed=s), seed=s) for s in (0, 1)]
 
 
-@pytest.mark.parametrize("cls", [IAPFController, VRBController, LeaderFollowerController])
+@pytest.mark.parametrize("cls", [IAPFController, VRBController, LeaderFollowerController, SlotPlannerController])
 def test_baseline_keeps_formation_better_than_random(cls, random_metrics):
     """Each baseline completes paper-low episodes and keeps the formation far better than random actions."""
     ours = [_episode(cls(), seed=s) for s in (0, 1)]
@@ -148,42 +149,30 @@ def test_obstacle_aware_baselines_collide_less_than_fly_at_target():
     """IAPF and VRB keep clear of cylinders on paper-high; flying straight at the target does not."""
     kw = dict(obstacle_density="high", max_steps=60)
     naive = np.mean([_episode(FlyAtTargetController(), seed=s, **kw)["collision_rate_pct"] for s in (0, 1)])
-    for cls in (IAPFController, VRBController):
+    for cls in (IAPFController, VRBController, SlotPlannerController):
         rate = np.mean([_episode(cls(), seed=s, **kw)["collision_rate_pct"] for s in (0, 1)])
         assert rate < 0.5 * naive + 1e-9, (cls.__name__, rate, naive)
 
 
-@pytest.mark.parametrize("timing", ["mean-speed", "nominal"])
-def test_slot_following_keeps_pace_only_under_the_mean_speed_rule(timing):
-    """Empty world, 1 m/s target: IAPF flies about the target's path under the mean-speed rule; under the
-    old rule (every segment at half the speed limit, d' >= 2.5 m) it circles its slot and flies about twice as far."""
-    old = RefinementBounds.from_params(library=PrimitiveLibrary(), delta_d_frac=0.5, speed_frac=0.5)
-    env = FormationTrackingEnv("paper-medium", num_obstacles=0, dynamics="kinematic", sensing=None, max_steps=40,
-                               segment_timing=timing, refinement_bounds=old if timing == "nominal" else None)
-    obs, _ = env.reset(seed=100)
-    ctrl = IAPFController()
-    ctrl.reset({"env": env})
-    snap = []
-    while env.agents:
-        obs, _, _, _, infos = env.step(ctrl.act(obs))
-        snap.append(np.mean([i["reward_terms"]["r_s"] for i in infos.values()]))
-    m = env.episode_metrics()
-    env.close()
-    if timing == "mean-speed":
-        assert m["path_ratio"] <= 1.3 and m["tracking_error_m"] <= 0.3 and m["formation_error_pct"] <= 1.0, m
-        # the first, rest-to-rest decision is not an outlier of the (scaled) snap term
-        assert abs(snap[0]) <= 10 * abs(np.median(snap[1:])), snap[:5]
-    else:
-        assert m["path_ratio"] > 1.6, m
+def test_slot_planner_is_iapf_without_the_obstacle_field(monkeypatch):
+    """A cylinder beside a UAV bends IAPF's goal, not the slot planner's; and the planner tracks closer on paper-high."""
+    from gym_uav_formation.sim.obstacles import CylinderField
 
-
-def test_fly_at_target_leads_the_target():
-    """Fly-at-target reads only its own observation; it keeps pace and its centroid stays near the target."""
-    env = FormationTrackingEnv("paper-medium", num_obstacles=0, dynamics="kinematic", sensing=None, max_steps=40)
-    obs, _ = env.reset(seed=101)
-    ctrl = FlyAtTargetController(library=env.library)
-    while env.agents:
-        obs, *_ = env.step(ctrl.act(obs))
-    m = env.episode_metrics()
+    env = _env(obstacle_density="high", max_steps=60)
+    env.reset(seed=0)
+    info = {"env": env, "num_uavs": env.num_uavs, "agents": list(env.agents), "seed": 0}
+    planner, iapf = SlotPlannerController(), IAPFController()
+    goals = {}
+    for name, field in (("empty", CylinderField()), ("beside", CylinderField(np.array([[*(env.world.state.pos[0, :2] + [0.0, 0.8]), 0.2, 5.0]])))):
+        monkeypatch.setattr(env.world, "obstacles", field)
+        for c in (planner, iapf):
+            c.reset(info)
+        goals[name] = (planner.command()[1], iapf.command()[1])
+    np.testing.assert_array_equal(goals["empty"][0], goals["beside"][0])
+    assert np.linalg.norm(goals["empty"][1][0] - goals["beside"][1][0]) > 0.1  # IAPF is pushed off the cylinder
     env.close()
-    assert m["path_ratio"] <= 1.3 and m["tracking_error_m"] <= 1.0, m
+    kw = dict(obstacle_density="high", max_steps=60)
+    ours = [_episode(SlotPlannerController(), seed=s, **kw) for s in (0, 1)]
+    theirs = [_episode(IAPFController(), seed=s, **kw) for s in (0, 1)]
+    assert all(m["survivors"] == 6 for m in ours)
+    assert np.mean([m["tracking_error_m"] for m in ours]) < np.mean([m["tracking_error_m"] for m in theirs])

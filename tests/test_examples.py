@@ -98,3 +98,42 @@ def test_training_curves_have_labelled_axes_with_ticks(monkeypatch, tmp_path):
     labels = [(a.get_xlabel(), a.get_ylabel()) for a in fig.axes[:3]]
     assert labels == [("agent-steps", "mean episode return per agent"), ("agent-steps", "collision rate (%)"),
                       ("agent-steps", "tracking error (m)")]
+
+
+def test_pretrain_imitation_mixes_scenarios_saves_its_samples_and_refits_them(monkeypatch, tmp_path):
+    """A DAgger round over two scenarios writes dataset.npz; --rounds 0 --data refits those samples only."""
+    import json
+
+    import pytest
+
+    pytest.importorskip("stable_baselines3")
+    pretrain = _load_example(monkeypatch, "pretrain_imitation")
+    base = ["pretrain_imitation.py", "--num-uavs", "3", "--max-steps", "5", "--epochs", "1", "--torch-threads", "1"]
+    monkeypatch.setattr(sys, "argv", base + ["--scenario", "paper-low,paper-high", "--expert", "slot-planner",
+                                             "--episodes", "2", "--rounds", "1", "--out", str(tmp_path / "a")])
+    pretrain.main(pretrain.parse())
+    log = json.loads((tmp_path / "a" / "bc_log.json").read_text())
+    assert log[0]["samples"] == 2 * 3 * 5  # one episode per scenario, 3 UAVs, 5 decisions
+    monkeypatch.setattr(sys, "argv", base + ["--rounds", "0", "--data", str(tmp_path / "a" / "dataset.npz"),
+                                             "--bc-loss", "ce-mse", "--out", str(tmp_path / "b")])
+    pretrain.main(pretrain.parse())
+    refit = json.loads((tmp_path / "b" / "bc_log.json").read_text())
+    assert refit[0]["samples"] == 30 and "refine_mse" in refit[0]["epochs"][0]
+    assert (tmp_path / "b" / "final.zip").is_file() and not (tmp_path / "b" / "dataset.npz").exists()
+    for bad in (["--rounds", "0"], ["--scenario", "paper-low,nowhere"], ["--bc-loss", "l1"],
+                ["--expert", "vrb", "--expert-repulsion", "0"]):
+        monkeypatch.setattr(sys, "argv", ["pretrain_imitation.py", *bad])
+        with pytest.raises(SystemExit):
+            pretrain.parse()
+
+
+def _load_example(monkeypatch, name: str):
+    """An example script as a module, with examples/ on sys.path as `python examples/x.py` has it."""
+    import importlib.util
+
+    monkeypatch.syspath_prepend(str(ROOT / "examples"))
+    spec = importlib.util.spec_from_file_location(name, ROOT / "examples" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, name, mod)  # dataclasses look their module up there
+    spec.loader.exec_module(mod)
+    return mod

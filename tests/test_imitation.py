@@ -60,3 +60,29 @@ def test_dagger_round_flies_the_student(model):
     assert np.all(np.abs(flown["actions"][:, 1:]) <= 1.0)
     with pytest.raises(ValueError, match="empty"):
         behaviour_clone(model.policy, Dataset(), epochs=1)
+
+
+def test_a_saved_dataset_loads_the_same_samples_and_grows(tmp_path):
+    data = collect(ENV, IAPFController, seeds=[0])
+    data.save(tmp_path / "d.npz")
+    loaded = Dataset.load(tmp_path / "d.npz")
+    a, b = data.arrays(), loaded.arrays()
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) and a[k].dtype == b[k].dtype for k in a)
+    collect(ENV, IAPFController, seeds=[1], dataset=loaded)  # DAgger aggregates on top of a loaded run
+    assert len(loaded) == 2 * len(data)
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    with pytest.raises(ValueError, match="not a saved Dataset"):
+        Dataset.load(tmp_path / "other.npz")
+
+
+def test_ce_mse_cloning_fits_the_primitive_and_the_refinement_mean_and_leaves_log_std(model):
+    arrays = collect(ENV, IAPFController, seeds=[0, 1]).arrays()
+    policy = model.policy
+    log_std = policy.action_dist.log_std.detach().clone()
+    before = behaviour_clone(policy, arrays, epochs=1, learning_rate=0.0, loss="ce-mse")[0]
+    hist = behaviour_clone(policy, arrays, epochs=25, batch_size=12, learning_rate=3e-3, loss="ce-mse")
+    assert hist[-1]["primitive_ce"] < 0.5 * before["primitive_ce"], (before, hist[-1])
+    assert hist[-1]["refine_mse"] < 0.5 * before["refine_mse"], (before, hist[-1])
+    assert torch.equal(policy.action_dist.log_std.detach(), log_std)  # no gradient reaches it
+    with pytest.raises(ValueError, match="loss"):
+        behaviour_clone(policy, arrays, epochs=1, loss="mse")

@@ -38,6 +38,18 @@ def test_eroded_depth_is_exactly_the_brute_force_min_filter_for_every_window(mar
     assert np.array_equal(eroded_depth(img, CFG, margin), ref - margin)  # exact: a min rounds nothing
 
 
+def test_open_far_face_frees_only_the_columns_no_hit_reaches():
+    img = np.ones((1, CFG.nz, CFG.ny), np.float32)  # nothing within range
+    img[0, 20:25, 40:45] = 0.5  # a face 2.5 m ahead
+    margin = 0.25  # 3 cells
+    closed, opened = eroded_depth(img, CFG, margin), eroded_depth(img, CFG, margin, open_far_face=True)
+    near = np.zeros(img.shape, bool)
+    near[0, 17:28, 37:48] = True  # within 3 cells of the face
+    assert np.array_equal(opened[near], closed[near])  # the face and its erosion are unchanged
+    assert np.all(np.isinf(opened[~near]))  # free columns read open, not range - margin
+    assert np.allclose(closed[~near], CFG.depth - margin)
+
+
 def test_point_clearance_reads_the_right_column_and_treats_outside_as_free():
     depth = np.full((1, CFG.nz, CFG.ny), 5.0)
     depth[0, 20, 30] = 2.0  # the column at z = 2.5 - 2.05, y = 5 - 3.05

@@ -2,7 +2,7 @@
 
 Pure numpy (no torch). :mod:`.reference` holds the naive references (random, fly-at-target);
 :mod:`.iapf`, :mod:`.vrb` and :mod:`.leader` the classical formation baselines of the paper's
-Table I, which share :class:`~gym_uav_formation.baselines.common.PrimitiveMapper` to fly through
+Table I, and :mod:`.slot_planner` the privileged teacher of the DAgger stage; all share :class:`~gym_uav_formation.baselines.common.PrimitiveMapper` to fly through
 the same action space as the learned policy.
 """
 
@@ -10,7 +10,8 @@ from gym_uav_formation.baselines.common import PrimitiveMapper
 from gym_uav_formation.baselines.iapf import IAPFController
 from gym_uav_formation.baselines.leader import LeaderFollowerController
 from gym_uav_formation.baselines.reference import FlyAtTargetController, RandomController
+from gym_uav_formation.baselines.slot_planner import SlotPlannerController
 from gym_uav_formation.baselines.vrb import VRBController
 
 __all__ = ["RandomController", "FlyAtTargetController", "IAPFController", "VRBController", "LeaderFollowerController",
-           "PrimitiveMapper"]
+           "SlotPlannerController", "PrimitiveMapper"]
