@@ -9,7 +9,10 @@ every visited state with the expert's action. The student flies with its primiti
 (``--mask-horizon``, ``--mask-margin``), as it is deployed. ``--init <checkpoint> --dynamics pybullet``
 refines a trained policy in full physics (the campaign's DAgger stage,
 policies/pretrained/campaign/README.md).
-After each round the policy is re-fitted on everything collected so far. The expert reads the
+``--scenario a,b,c`` cycles the episodes of a round over several scenarios; ``--expert slot-planner``
+is the campaign's teacher (IAPF without its obstacle field). After each round the policy is
+re-fitted on everything collected so far (``--bc-loss nll`` or ``ce-mse``); ``--data`` starts from
+an earlier run's samples, and ``--rounds 0 --data`` only refits them. The expert reads the
 obstacle map; the student only gets its own observation (voxels, graph, self state).
 Writes <out>/final.zip (a MAPPO checkpoint), <out>/dataset.npz (every labelled sample, which
 ``--data`` of a later run starts from), <out>/bc_log.json, <out>/config.json and the curve of the
