@@ -154,6 +154,42 @@ def test_obstacle_aware_baselines_collide_less_than_fly_at_target():
         assert rate < 0.5 * naive + 1e-9, (cls.__name__, rate, naive)
 
 
+@pytest.mark.parametrize("timing", ["mean-speed", "nominal"])
+def test_slot_following_keeps_pace_only_under_the_mean_speed_rule(timing):
+    """Empty world, 1 m/s target: IAPF flies about the target's path under the mean-speed rule; under the
+    old rule (every segment at half the speed limit, d' >= 2.5 m) it circles its slot and flies about twice as far."""
+    old = RefinementBounds.from_params(library=PrimitiveLibrary(), delta_d_frac=0.5, speed_frac=0.5)
+    env = FormationTrackingEnv("paper-medium", num_obstacles=0, dynamics="kinematic", sensing=None, max_steps=40,
+                               segment_timing=timing, refinement_bounds=old if timing == "nominal" else None)
+    obs, _ = env.reset(seed=100)
+    ctrl = IAPFController()
+    ctrl.reset({"env": env})
+    snap = []
+    while env.agents:
+        obs, _, _, _, infos = env.step(ctrl.act(obs))
+        snap.append(np.mean([i["reward_terms"]["r_s"] for i in infos.values()]))
+    m = env.episode_metrics()
+    env.close()
+    if timing == "mean-speed":
+        assert m["path_ratio"] <= 1.3 and m["tracking_error_m"] <= 0.3 and m["formation_error_pct"] <= 1.0, m
+        # the first, rest-to-rest decision is not an outlier of the (scaled) snap term
+        assert abs(snap[0]) <= 10 * abs(np.median(snap[1:])), snap[:5]
+    else:
+        assert m["path_ratio"] > 1.6, m
+
+
+def test_fly_at_target_leads_the_target():
+    """Fly-at-target reads only its own observation; it keeps pace and its centroid stays near the target."""
+    env = FormationTrackingEnv("paper-medium", num_obstacles=0, dynamics="kinematic", sensing=None, max_steps=40)
+    obs, _ = env.reset(seed=101)
+    ctrl = FlyAtTargetController(library=env.library)
+    while env.agents:
+        obs, *_ = env.step(ctrl.act(obs))
+    m = env.episode_metrics()
+    env.close()
+    assert m["path_ratio"] <= 1.3 and m["tracking_error_m"] <= 1.0, m
+
+
 def test_slot_planner_is_iapf_without_the_obstacle_field(monkeypatch):
     """A cylinder beside a UAV bends IAPF's goal, not the slot planner's; and the planner tracks closer on paper-high."""
     from gym_uav_formation.sim.obstacles import CylinderField
