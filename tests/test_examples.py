@@ -15,21 +15,10 @@ def test_fly_world_example_tracks():
 
 def test_training_scripts_parse_boolean_flags(monkeypatch):
     """--collision-terminates / --student-shield are real booleans (argparse type=bool would read 'False' as True)."""
-    import importlib.util
-
     import pytest
 
     pytest.importorskip("stable_baselines3")
-    monkeypatch.syspath_prepend(str(ROOT / "examples"))  # as `python examples/x.py` has it, for _config
-
-    def load(name):
-        spec = importlib.util.spec_from_file_location(name, ROOT / "examples" / f"{name}.py")
-        mod = importlib.util.module_from_spec(spec)
-        monkeypatch.setitem(sys.modules, name, mod)  # dataclasses look their module up there
-        spec.loader.exec_module(mod)
-        return mod
-
-    train, pretrain = load("train_mappo"), load("pretrain_imitation")
+    train, pretrain = _load_example(monkeypatch, "train_mappo"), _load_example(monkeypatch, "pretrain_imitation")
     monkeypatch.setattr(sys, "argv", ["train_mappo.py"])
     assert train.parse().collision_terminates is False
     monkeypatch.setattr(sys, "argv", ["train_mappo.py", "--collision-terminates", "--crash-penalty", "20"])
@@ -53,7 +42,7 @@ def test_train_mappo_writes_tensorboard_events_and_resumes(monkeypatch, tmp_path
     pytest.importorskip("tensorboard")
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    monkeypatch.syspath_prepend(str(ROOT / "examples"))
+    monkeypatch.syspath_prepend(str(ROOT / "examples"))  # as `python examples/x.py` has it, for _config
     spec = importlib.util.spec_from_file_location("train_mappo", ROOT / "examples" / "train_mappo.py")
     train = importlib.util.module_from_spec(spec)
     monkeypatch.setitem(sys.modules, "train_mappo", train)
@@ -78,7 +67,7 @@ def test_train_mappo_writes_tensorboard_events_and_resumes(monkeypatch, tmp_path
 def test_training_curves_have_labelled_axes_with_ticks(monkeypatch, tmp_path):
     import importlib.util
 
-    monkeypatch.syspath_prepend(str(ROOT / "examples"))
+    monkeypatch.syspath_prepend(str(ROOT / "examples"))  # as `python examples/x.py` has it, for _config
     spec = importlib.util.spec_from_file_location("_curves", ROOT / "examples" / "_curves.py")
     curves = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(curves)
@@ -131,7 +120,7 @@ def _load_example(monkeypatch, name: str):
     """An example script as a module, with examples/ on sys.path as `python examples/x.py` has it."""
     import importlib.util
 
-    monkeypatch.syspath_prepend(str(ROOT / "examples"))
+    monkeypatch.syspath_prepend(str(ROOT / "examples"))  # as `python examples/x.py` has it, for _config
     spec = importlib.util.spec_from_file_location(name, ROOT / "examples" / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
     monkeypatch.setitem(sys.modules, name, mod)  # dataclasses look their module up there
