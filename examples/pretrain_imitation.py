@@ -131,6 +131,10 @@ def main(cfg: Config) -> Path:
         print(f"{len(data)} samples from {cfg.data}", flush=True)
     t0 = time.time()
     first_student_round = 0 if cfg.init else 1
+    gains = dict(repulsion=cfg.expert_repulsion) if cfg.expert == "iapf" else {}
+    expert = functools.partial(EXPERTS[cfg.expert], obstacle_margin=cfg.expert_obstacle_margin,
+                               neighbour_margin=cfg.expert_neighbour_margin, **gains)
+    names = scenarios(cfg)
     for rnd in range(cfg.rounds):
         seeds = range(cfg.seed + rnd * cfg.episodes, cfg.seed + (rnd + 1) * cfg.episodes)
         beta = 1.0 if rnd < first_student_round else cfg.beta / 2 ** (rnd - first_student_round)
@@ -140,10 +144,6 @@ def main(cfg: Config) -> Path:
             keys = ("tracking_error_m", "collision_rate_pct", "formation_error_pct")
             print(f"round {rnd} seed {seed}: " + ", ".join(f"{k} {metrics.get(k, float('nan')):.3g}" for k in keys), flush=True)
 
-        gains = dict(repulsion=cfg.expert_repulsion) if cfg.expert == "iapf" else {}
-        expert = functools.partial(EXPERTS[cfg.expert], obstacle_margin=cfg.expert_obstacle_margin,
-                                   neighbour_margin=cfg.expert_neighbour_margin, **gains)
-        names = scenarios(cfg)
         for j, name in enumerate(names):  # episode i of the round flies scenario i mod len(names)
             collect(env_kwargs(cfg, name), expert, list(seeds)[j::len(names)], student=student, beta=beta,
                     rng_seed=cfg.seed + rnd + 1000 * j, dataset=data, progress=progress)

@@ -75,12 +75,15 @@ class Dataset:
         return data
 
     def arrays(self) -> dict[str, np.ndarray]:
+        """Every sample as one array per key. The episode chunks are merged in place, so a second call
+        (a round's fit after its save) copies nothing; the arrays are the dataset's own, not copies."""
         if not self.actions:
             raise ValueError("the dataset is empty")
-        out = {k: np.concatenate(v) for k, v in self.obs.items()}
-        out["state"] = np.concatenate(self.state)
-        out["actions"] = np.concatenate(self.actions)
-        out["returns"] = np.concatenate(self.returns)
+        for chunks in (*self.obs.values(), self.state, self.actions, self.returns):
+            if len(chunks) > 1:
+                chunks[:] = [np.concatenate(chunks)]
+        out = {k: v[0] for k, v in self.obs.items()}
+        out.update(state=self.state[0], actions=self.actions[0], returns=self.returns[0])
         return out
 
 
