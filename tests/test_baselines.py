@@ -205,6 +205,8 @@ def test_slot_planner_is_iapf_without_the_obstacle_field(monkeypatch):
             c.reset(info)
         goals[name] = (planner.command()[1], iapf.command()[1])
     np.testing.assert_array_equal(goals["empty"][0], goals["beside"][0])
+    with pytest.raises(TypeError, match="repulsion"):
+        SlotPlannerController(repulsion=1.0)
     assert np.linalg.norm(goals["empty"][1][0] - goals["beside"][1][0]) > 0.1  # IAPF is pushed off the cylinder
     env.close()
     kw = dict(obstacle_density="high", max_steps=60)

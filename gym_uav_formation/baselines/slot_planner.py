@@ -15,7 +15,7 @@ teacher and upper reference, never as a deployed controller.
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Any
 
 from gym_uav_formation.baselines.iapf import IAPFController
 
@@ -23,16 +23,14 @@ from gym_uav_formation.baselines.iapf import IAPFController
 class SlotPlannerController(IAPFController):
     """:class:`IAPFController` with ``repulsion = 0``: the slot goal, the mapper's clearance cost.
 
-    Args: as :class:`IAPFController`, less ``repulsion`` and ``influence`` (no obstacle field).
+    Args: the keywords of :class:`IAPFController`, with its defaults, less ``repulsion`` and
+    ``influence`` (there is no obstacle field to tune).
     """
 
     name = "slot-planner"
 
-    def __init__(self, attraction: float = 1.2, neighbour_gain: float = 2.0, safe_distance: float = 1.2,
-                 max_speed: float = 3.5, stuck_speed: float = 0.3, stuck_distance: float = 1.0,
-                 escape_speed: float = 1.5, obstacle_margin: Optional[float] = 0.4,
-                 neighbour_margin: Optional[float] = 0.5, primitives: str = "all") -> None:
-        super().__init__(attraction=attraction, repulsion=0.0, neighbour_gain=neighbour_gain,
-                         safe_distance=safe_distance, max_speed=max_speed, stuck_speed=stuck_speed,
-                         stuck_distance=stuck_distance, escape_speed=escape_speed, obstacle_margin=obstacle_margin,
-                         neighbour_margin=neighbour_margin, primitives=primitives)
+    def __init__(self, **kwargs: Any) -> None:
+        fixed = sorted({"repulsion", "influence"} & set(kwargs))
+        if fixed:
+            raise TypeError(f"SlotPlannerController has no obstacle field: it takes no {', '.join(fixed)}")
+        super().__init__(repulsion=0.0, **kwargs)
