@@ -11,7 +11,8 @@ A *controller* drives every UAV of a :class:`~gym_uav_formation.envs.FormationTr
 :func:`make_controller` builds one from a *spec*:
 
 - a built-in name (:data:`BUILTIN`: ``random``, ``fly-at-target``, ``iapf``, ``vrb``, ``leader``, and
-  ``slot-planner``, the privileged DAgger teacher);
+  ``slot-planner``, the privileged DAgger teacher, and ``sensor-planner``, its variant that avoids
+  obstacles from each UAV's own voxel map);
 - the name of an entry point in the group :data:`ENTRY_POINT_GROUP` of any installed distribution,
   e.g. in its ``pyproject.toml``::
 
@@ -65,6 +66,7 @@ BUILTIN: dict[str, str] = {
     "vrb": "gym_uav_formation.baselines.vrb:VRBController",
     "leader": "gym_uav_formation.baselines.leader:LeaderFollowerController",
     "slot-planner": "gym_uav_formation.baselines.slot_planner:SlotPlannerController",
+    "sensor-planner": "gym_uav_formation.baselines.sensor_planner:SensorPlannerController",
 }
 
 SHIELD_SUFFIX = "+shield"

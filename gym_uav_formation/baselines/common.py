@@ -53,13 +53,17 @@ class PrimitiveMapper:
         check_horizon: how far along each candidate the clearance is checked [s].
         primitives: ``"nearest"`` searches the refinements of the primitive whose cell holds the goal
             direction, plus its neighbour cells (``"neighbours"``), or of all of them (``"all"``).
+        coast: in the clearance check, a candidate that ends within ``check_horizon`` continues at its
+            terminal velocity instead of holding its endpoint (off for the paper's baselines, whose
+            Table I rows were measured without it).
     """
 
     def __init__(self, env, goal_distance_ratios: Sequence[float] = (1.0, 2.0, 4.0, 8.0),
                  distance_levels: Sequence[float] = (), velocity_scales: Sequence[float] = (1.0, 0.5),
                  velocity_weight: float = 0.1,
                  obstacle_margin: Optional[float] = None, neighbour_margin: Optional[float] = None,
-                 safety_weight: float = 100.0, check_horizon: float = 1.0, primitives: str = "all") -> None:
+                 safety_weight: float = 100.0, check_horizon: float = 1.0, primitives: str = "all",
+                 coast: bool = False) -> None:
         if primitives not in ("all", "nearest", "neighbours"):
             raise ValueError(f"primitives must be 'all', 'nearest' or 'neighbours', got {primitives!r}")
         self.primitives = primitives
@@ -75,6 +79,7 @@ class PrimitiveMapper:
         self.velocity_weight = float(velocity_weight)
         self.obstacle_margin, self.neighbour_margin = obstacle_margin, neighbour_margin
         self.safety_weight, self.check_horizon = float(safety_weight), float(check_horizon)
+        self.coast = bool(coast)
         elev, azim = self.library.angles(np.arange(self.library.n_primitives))
         self._elev, self._azim = elev, azim
 
@@ -133,22 +138,36 @@ class PrimitiveMapper:
         p = traj.evaluate(dt, order=0).reshape(n, c, 3)
         v = traj.evaluate(dt, order=1).reshape(n, c, 3)
         cost = np.sum((p - goal_pos[:, None]) ** 2, -1) + self.velocity_weight * np.sum((v - goal_vel[:, None]) ** 2, -1)
-        if self.obstacle_margin is not None or self.neighbour_margin is not None:
+        if self.checks_clearance:
             cost = cost + self.safety_weight * self._overlap(traj, s.pos, s.vel, n, c)
         best = np.argmin(cost, axis=1)
         rows = np.arange(n)
         return index[rows, best].astype(np.int64), refine[rows, best].astype(np.float32)
 
 
+    @property
+    def checks_clearance(self) -> bool:
+        """Whether candidates pay for clearance violations (any margin set)."""
+        return self.obstacle_margin is not None or self.neighbour_margin is not None
+
+    def _check_points(self, traj, n: int, c: int) -> tuple[np.ndarray, np.ndarray]:
+        """Sample times (T,) over ``check_horizon`` and each candidate's reference there (T, N, C, 3).
+
+        With ``coast`` a candidate that ends before a sample continues at its terminal velocity (the
+        UAV does not stop there; the next decision starts from that velocity); otherwise it holds
+        its endpoint, which makes short segments look safe beyond their end.
+        """
+        times = np.linspace(self.check_horizon / 8, self.check_horizon, 8)
+        pts = traj.evaluate(times, order=0)  # (T, N*C, 3)
+        if self.coast:
+            past = np.maximum(times[:, None] - traj.durations[None], 0.0)  # (T, N*C)
+            pts = pts + past[..., None] * traj.evaluate(np.max(traj.durations), order=1)[None]  # held: v(T_i)
+        return times, pts.reshape(len(times), n, c, 3)
+
     def _overlap(self, traj, pos: np.ndarray, vel: np.ndarray, n: int, c: int) -> np.ndarray:
         """Summed squared clearance violations (N, C) along each candidate's next ``check_horizon`` s."""
-        times = np.linspace(self.check_horizon / 8, self.check_horizon, 8)
-        pts = traj.evaluate(times, order=0).reshape(len(times), n, c, 3)
-        out = np.zeros((n, c))
-        if self.obstacle_margin is not None:
-            m = self.obstacle_margin
-            d = signed_distance(pts.reshape(-1, 3), self.env.world.obstacles, ground=True, cull=m).reshape(len(times), n, c)
-            out += (np.maximum(m - d, 0.0) ** 2).sum(axis=0)
+        times, pts = self._check_points(traj, n, c)
+        out = self._obstacle_overlap(times, pts, pos)
         if self.neighbour_margin is not None and n > 1:
             m = self.neighbour_margin
             others = pos[None] + times[:, None, None] * vel[None]  # (T, N, 3) constant-velocity guess
@@ -158,6 +177,14 @@ class PrimitiveMapper:
             gap[..., ~alive] = np.inf
             out += (np.maximum(m - gap, 0.0) ** 2).sum(axis=(0, 3))
         return out
+
+    def _obstacle_overlap(self, times: np.ndarray, pts: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """(N, C) summed squared violations of ``obstacle_margin`` by the points (T, N, C, 3): the map's cylinders and ground."""
+        m = self.obstacle_margin
+        if m is None:
+            return np.zeros(pts.shape[1:3])
+        d = signed_distance(pts.reshape(-1, 3), self.env.world.obstacles, ground=True, cull=m).reshape(pts.shape[:-1])
+        return (np.maximum(m - d, 0.0) ** 2).sum(axis=0)
 
 
 def actions_for(agents: Sequence[str], env, index: np.ndarray, refine: np.ndarray) -> ActionDict:

@@ -1,0 +1,137 @@
+"""A slot-tracking planner whose obstacle avoidance reads only each UAV's own voxel map.
+
+It is :mod:`~gym_uav_formation.baselines.slot_planner` (IAPF without its obstacle field: every UAV
+aims at its formation slot one decision ahead) with the map-based clearance cost replaced by one
+computed from the UAV's observation, the depth channel of ``obs["voxels"]``. Each candidate
+reference of :class:`~gym_uav_formation.baselines.common.PrimitiveMapper` is sampled over
+``check_horizon`` seconds, moved into the UAV's heading frame and scored with the shield's
+:func:`~gym_uav_formation.shield.point_clearance` against the depth map eroded by
+``obstacle_margin``. Three choices make that work (paper-high, validation seeds 100-129,
+``policies/pretrained/campaign/README.md``):
+
+- **a two-second look-ahead that coasts** (``check_horizon=2``, the mapper's ``coast``): the
+  mapper's segments are short and end within a decision; held at their endpoints they look safe
+  even when the UAV will fly on into a cylinder. Without coasting 30 % of the UAVs were lost.
+- **behind the sensor plane is blocked** (``behind``): the window sees only ahead of the UAV, and
+  a point more than ``behind`` metres behind its plane is unknown. The shield counts the unknown as
+  free; here it counts as occupied, so a UAV does not turn back into a cylinder it has just passed
+  and no longer sees. That took the alive rate from 95 % to 100 %.
+- **the window's far face is open** (``open_far_face``, as :class:`~gym_uav_formation.action_mask.MaskConfig`).
+
+The target comes from the same Kalman filter as the policy's observation, the neighbours' positions
+and velocities are those of ``obs["nodes"]``, and the formation template is the task's. Unlike the
+paper's IAPF and VRB baselines and the slot planner, it never reads the obstacle map. It still
+plans from the UAV's true state (position, velocity and acceleration), as every baseline here does.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Optional
+
+import numpy as np
+
+from gym_uav_formation.baselines.common import ActionDict, PrimitiveMapper, actions_for
+from gym_uav_formation.baselines.iapf import IAPFController
+from gym_uav_formation.planning import heading_rotation
+from gym_uav_formation.shield import eroded_depth, point_clearance
+
+
+def _check_sensor_args(margin: float, behind: Optional[float]) -> None:
+    if not (np.isfinite(margin) and margin >= 0):
+        raise ValueError(f"the sensor margin must be finite and >= 0 m, got {margin!r}")
+    if behind is not None and not (np.isfinite(behind) and behind >= 0):
+        raise ValueError(f"behind must be None or finite and >= 0 m, got {behind!r}")
+
+
+class SensorMapper(PrimitiveMapper):
+    """:class:`PrimitiveMapper` whose obstacle term reads the UAVs' voxel maps (set :attr:`voxels` before each call).
+
+    Args:
+        env: the env whose planner and sensor are used.
+        sensor_margin: clearance kept from what the depth map shows [m].
+        behind: points more than this far behind the sensor plane [m] count as blocked; ``None``:
+            as free (the shield's rule).
+        open_far_face: see :func:`~gym_uav_formation.shield.eroded_depth`.
+        **kwargs: :class:`PrimitiveMapper`'s (``obstacle_margin`` is the map's and stays ``None``).
+    """
+
+    def __init__(self, env, sensor_margin: float = 0.4, behind: Optional[float] = 0.3, open_far_face: bool = True,
+                 **kwargs: Any) -> None:
+        if kwargs.get("obstacle_margin") is not None:
+            raise TypeError("SensorMapper reads no map: obstacle_margin must be None (use sensor_margin)")
+        super().__init__(env, **kwargs)
+        _check_sensor_args(sensor_margin, behind)
+        self.sensor_margin, self.behind, self.open_far_face = float(sensor_margin), behind, bool(open_far_face)
+        self.sensor = env._sensor_config
+        self.voxels: Optional[np.ndarray] = None
+
+    @property
+    def checks_clearance(self) -> bool:
+        return True
+
+    def _obstacle_overlap(self, times: np.ndarray, pts: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """(N, C) squared worst violation of ``sensor_margin`` by world points (T, N, C, 3) in each UAV's own map,
+        times the number of samples T.
+
+        The worst sample, not the sum over samples as the map's cost: a segment that grazes a
+        cylinder once pays as much as one that stays in it (on the validation seeds the summed cost
+        lost a UAV that this one did not).
+        """
+        if self.voxels is None:
+            raise RuntimeError("set SensorMapper.voxels (N, 3, nz, ny) before planning")
+        t, n, c, _ = pts.shape
+        heading = np.broadcast_to(self.env.headings()[None, :, None], (t, n, c))
+        rel = heading_rotation((pts - pos[None, :, None]).reshape(-1, 3), -heading.reshape(-1)).reshape(t, n, c, 3)
+        rel = rel.transpose(1, 2, 0, 3)  # (N, C, T, 3): heading frame, the sensor's
+        depth = eroded_depth(self.voxels[:, 0], self.sensor, self.sensor_margin, self.open_far_face)
+        clear = point_clearance(rel, depth, self.sensor)  # (N, C, T); +inf outside the window
+        if self.behind is not None:
+            clear = np.minimum(clear, rel[..., 0] + self.behind)
+        blind = ~self.voxels.reshape(n, -1).any(axis=1)  # no map (a dead UAV, sensing off): nothing to check
+        clear[blind] = np.inf
+        return t * np.maximum(-clear.min(axis=-1), 0.0) ** 2
+
+
+class SensorPlannerController(IAPFController):
+    """The slot planner with the obstacle cost of its own sensing (module docstring).
+
+    Args:
+        obstacle_margin: clearance kept from what each UAV's depth map shows [m].
+        check_horizon: look-ahead of the clearance test [s].
+        behind: see :class:`SensorMapper`.
+        open_far_face: see :class:`SensorMapper`.
+        **kwargs: the other keywords of :class:`IAPFController` (not ``repulsion`` or ``influence``:
+            there is no obstacle field).
+    """
+
+    name = "sensor-planner"
+
+    def __init__(self, obstacle_margin: float = 0.4, check_horizon: float = 2.0, behind: Optional[float] = 0.3,
+                 open_far_face: bool = True, **kwargs: Any) -> None:
+        fixed = sorted({"repulsion", "influence"} & set(kwargs))
+        if fixed:
+            raise TypeError(f"SensorPlannerController has no obstacle field: it takes no {', '.join(fixed)}")
+        super().__init__(repulsion=0.0, obstacle_margin=None, **kwargs)
+        if not (np.isfinite(check_horizon) and check_horizon > 0):
+            raise ValueError(f"check_horizon must be > 0 s, got {check_horizon!r}")
+        _check_sensor_args(obstacle_margin, behind)
+        self.sensor_kwargs = dict(sensor_margin=obstacle_margin, behind=behind, open_far_face=open_far_face)
+        self.check_horizon = float(check_horizon)
+
+    def reset(self, env_info: Optional[dict] = None) -> None:
+        super().reset(env_info)
+        if self.env.sensor is None:
+            raise ValueError("SensorPlannerController needs the voxel sensor (sensing is None in this env)")
+        self.mapper = SensorMapper(self.env, neighbour_margin=self.neighbour_margin, primitives=self.primitives,
+                                   check_horizon=self.check_horizon, coast=True, **self.sensor_kwargs)
+
+    def act(self, observations: dict) -> ActionDict:
+        if self.env is None:
+            raise RuntimeError("call reset(env_info) before act()")
+        env = self.env
+        voxels = np.zeros((env.num_uavs,) + env._voxel_shape, dtype=np.float32)
+        for agent, obs in observations.items():
+            voxels[env.agent_index[agent]] = obs["voxels"]
+        self.mapper.voxels = voxels
+        index, refine = self.mapper(*self.command())
+        return actions_for(list(observations), env, index, refine)
