@@ -1,0 +1,142 @@
+"""The sensor planner: the slot planner whose obstacle cost reads each UAV's own voxel map."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gym_uav_formation.baselines import (
+    FlyAtTargetController,
+    PrimitiveMapper,
+    SensorMapper,
+    SensorPlannerController,
+    SlotPlannerController,
+)
+from gym_uav_formation.envs import FormationTrackingEnv
+from gym_uav_formation.planning import heading_rotation, plan_primitives
+from gym_uav_formation.sim.obstacles import CylinderField
+
+
+def _env(**kw) -> FormationTrackingEnv:
+    base = dict(dynamics="kinematic", max_steps=40)
+    base.update(kw)
+    return FormationTrackingEnv("paper-low", **base)
+
+
+def _info(env, seed=0) -> dict:
+    return {"env": env, "num_uavs": env.num_uavs, "agents": list(env.agents), "seed": seed}
+
+
+def test_sensor_overlap_against_a_hand_computed_wall():
+    """A flat wall 2 m ahead in every UAV's depth map: a point 1.8 m ahead misses the 0.4 m margin by 0.2 m,
+    one 1 m ahead is clear, one 0.5 m behind the sensor plane is blocked only with ``behind``."""
+    env = _env()
+    env.reset(seed=0)
+    n = env.num_uavs
+    depth_m = 2.0
+    voxels = np.zeros((n,) + env._voxel_shape, dtype=np.float32)
+    voxels[:, 0] = depth_m / env._sensor_config.depth  # depth channel, normalised
+    rel = np.array([[1.8, 0.0, 0.0], [1.0, 0.5, 0.0], [-0.5, 0.0, 0.0], [9.0, 0.0, 0.0]])  # heading frame; the last is past the window
+    pos = env.world.state.pos
+    heading = env.headings()
+    world = pos[None, :, None] + heading_rotation(np.broadcast_to(rel[None, None], (1, n, 4, 3)).reshape(-1, 3),
+                                                  np.repeat(heading, 4)).reshape(1, n, 4, 3)
+    pts = np.repeat(world, 8, axis=0)  # T = 8 samples, all at the same points
+    times = np.linspace(0.25, 2.0, 8)
+    for behind, expect in ((None, [8 * 0.2 ** 2, 0.0, 0.0, 0.0]), (0.3, [8 * 0.2 ** 2, 0.0, 8 * 0.2 ** 2, 0.0])):
+        m = SensorMapper(env, sensor_margin=0.4, behind=behind)
+        m.voxels = voxels
+        got = m._obstacle_overlap(times, pts, pos)
+        np.testing.assert_allclose(got, np.broadcast_to(expect, (n, 4)), rtol=1e-5, atol=1e-9)
+    m.voxels = np.zeros_like(voxels)  # no map at all (a dead UAV, sensing off): nothing to check
+    assert np.all(m._obstacle_overlap(times, pts, pos) == 0)
+    env.close()
+
+
+def test_coasting_continues_at_the_terminal_velocity():
+    """Past a segment's end the checked points continue at v(T) (a finite difference of the quintic) instead of holding."""
+    env = _env()
+    env.reset(seed=1)
+    s, n = env.world.state, env.num_uavs
+    traj = plan_primitives(s.pos, s.vel, env.last_acceleration, np.full(n, 7), np.tile([-1.0, 0, 0, 0.3, 0, 0, 0, 0, 0], (n, 1)),
+                           env.headings(), env.world.params, **env.planner_kwargs)
+    horizon = 3.0 * float(traj.durations.max())
+    hold = PrimitiveMapper(env, check_horizon=horizon)
+    coast = PrimitiveMapper(env, check_horizon=horizon, coast=True)
+    times, p_hold = hold._check_points(traj, n, 1)
+    _, p_coast = coast._check_points(traj, n, 1)
+    T = traj.durations
+    eps = 1e-5
+    v_end = (traj.evaluate(T[None] * np.ones((1, n)))[0] - traj.evaluate((T - eps)[None])[0]) / eps
+    for k, t in enumerate(times):
+        before = t <= T
+        np.testing.assert_allclose(p_coast[k, before, 0], p_hold[k, before, 0])
+        expect = p_hold[k, ~before, 0] + (t - T[~before])[:, None] * v_end[~before]
+        np.testing.assert_allclose(p_coast[k, ~before, 0], expect, atol=1e-3)
+    assert np.all(T < times[-1]) and np.any(np.abs(p_coast[-1] - p_hold[-1]) > 0.1)
+    env.close()
+
+
+def test_sensor_planner_reads_no_map(monkeypatch):
+    """A new obstacle map (a cylinder just ahead of every UAV) after the observation changes the slot planner's
+    actions, not the sensor planner's."""
+    env = _env(obstacle_density="high", max_steps=60)
+    obs, _ = env.reset(seed=0)
+    ours, theirs = SensorPlannerController(), SlotPlannerController()
+    for c in (ours, theirs):
+        c.reset(_info(env))
+    for _ in range(8):  # into the cylinders
+        obs, *_ = env.step(ours.act({a: obs[a] for a in env.agents}))
+    live = {a: obs[a] for a in env.agents}
+    before = ours.act(live), theirs.act(live)
+    s = env.world.state
+    ahead = s.pos[:, :2] + 0.9 * s.vel[:, :2] / np.linalg.norm(s.vel[:, :2], axis=1, keepdims=True)
+    monkeypatch.setattr(env.world, "obstacles", CylinderField(np.column_stack([ahead, np.full(len(ahead), 0.3),
+                                                                                np.full(len(ahead), 5.0)])))
+    after = ours.act(live), theirs.act(live)
+
+    def flat(acts):
+        return np.concatenate([[a["primitive"], *a["refine"]] for a in acts.values()])
+
+    np.testing.assert_array_equal(flat(before[0]), flat(after[0]))
+    assert not np.array_equal(flat(before[1]), flat(after[1]))
+    env.close()
+
+
+def test_sensor_planner_flies_paper_high_clear_of_cylinders():
+    """Kinematic paper-high: every UAV survives, and it collides far less than flying straight at the target."""
+    def episode(ctrl, seed):
+        env = _env(obstacle_density="high", max_steps=60)
+        obs, _ = env.reset(seed=seed)
+        ctrl.reset(_info(env, seed))
+        while env.agents:
+            obs, *_ = env.step(ctrl.act({a: obs[a] for a in env.agents}))
+        m = env.episode_metrics()
+        m["survivors"] = int(env.alive.sum())
+        env.close()
+        return m
+
+    ours = [episode(SensorPlannerController(), s) for s in (0, 1)]
+    naive = [episode(FlyAtTargetController(), s) for s in (0, 1)]
+    assert all(m["survivors"] == 6 for m in ours)
+    assert np.mean([m["collision_rate_pct"] for m in ours]) < 0.5 * np.mean([m["collision_rate_pct"] for m in naive]) + 1e-9
+    assert np.mean([m["tracking_error_m"] for m in ours]) < 0.5
+
+
+def test_sensor_planner_rejects_bad_settings():
+    with pytest.raises(TypeError, match="repulsion"):
+        SensorPlannerController(repulsion=1.0)
+    for kw in (dict(obstacle_margin=-0.1), dict(behind=float("nan")), dict(check_horizon=0.0)):
+        with pytest.raises(ValueError):
+            SensorPlannerController(**kw)
+    env = _env(sensing=None)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="sensor"):
+        SensorPlannerController().reset(_info(env))
+    with pytest.raises(TypeError, match="obstacle_margin"):
+        SensorMapper(env, obstacle_margin=0.4)
+    with pytest.raises(RuntimeError, match="reset"):
+        SensorPlannerController().act({})
+    with pytest.raises(ValueError, match="env_info"):
+        SensorPlannerController().reset({})
+    env.close()
