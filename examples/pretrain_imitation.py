@@ -10,10 +10,12 @@ every visited state with the expert's action. The student flies with its primiti
 refines a trained policy in full physics (the campaign's DAgger stage,
 policies/pretrained/campaign/README.md).
 ``--scenario a,b,c`` cycles the episodes of a round over several scenarios; ``--expert slot-planner``
-is the campaign's teacher (IAPF without its obstacle field). After each round the policy is
+(IAPF without its obstacle field) and ``--expert sensor-planner`` (the same, avoiding obstacles
+from each UAV's own voxel map) are the campaign's teachers. After each round the policy is
 re-fitted on everything collected so far (``--bc-loss nll`` or ``ce-mse``); ``--data`` starts from
-an earlier run's samples, and ``--rounds 0 --data`` only refits them. The expert reads the
-obstacle map; the student only gets its own observation (voxels, graph, self state).
+an earlier run's samples, and ``--rounds 0 --data`` only refits them. The experts read the env
+(IAPF, VRB and the slot planner also its obstacle map); the student only gets its own observation
+(voxels, graph, self state).
 Writes <out>/final.zip (a MAPPO checkpoint), <out>/dataset.npz (every labelled sample, which
 ``--data`` of a later run starts from), <out>/bc_log.json, <out>/config.json and the curve of the
 behaviour-cloning fits: <out>/bc_progress.csv (one row per epoch) and <out>/training_curve.png;

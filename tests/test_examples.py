@@ -98,7 +98,7 @@ def test_pretrain_imitation_mixes_scenarios_saves_its_samples_and_refits_them(mo
     pytest.importorskip("stable_baselines3")
     pretrain = _load_example(monkeypatch, "pretrain_imitation")
     base = ["pretrain_imitation.py", "--num-uavs", "3", "--max-steps", "5", "--epochs", "1", "--torch-threads", "1"]
-    monkeypatch.setattr(sys, "argv", base + ["--scenario", "paper-low,paper-high", "--expert", "slot-planner",
+    monkeypatch.setattr(sys, "argv", base + ["--scenario", "paper-low,paper-high", "--expert", "sensor-planner",
                                              "--episodes", "2", "--rounds", "1", "--out", str(tmp_path / "a")])
     pretrain.main(pretrain.parse())
     log = json.loads((tmp_path / "a" / "bc_log.json").read_text())
