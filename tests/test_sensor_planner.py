@@ -34,8 +34,8 @@ def test_sensor_overlap_against_a_hand_computed_wall():
     env.reset(seed=0)
     n = env.num_uavs
     depth_m = 2.0
-    voxels = np.zeros((n,) + env._voxel_shape, dtype=np.float32)
-    voxels[:, 0] = depth_m / env._sensor_config.depth  # depth channel, normalised
+    voxels = np.zeros((n,) + env.sensor_config.image_shape, dtype=np.float32)
+    voxels[:, 0] = depth_m / env.sensor_config.depth  # depth channel, normalised
     rel = np.array([[1.8, 0.0, 0.0], [1.0, 0.5, 0.0], [-0.5, 0.0, 0.0], [9.0, 0.0, 0.0]])  # heading frame; the last is past the window
     pos = env.world.state.pos
     heading = env.headings()

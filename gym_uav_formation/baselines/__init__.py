@@ -2,7 +2,8 @@
 
 Pure numpy (no torch). :mod:`.reference` holds the naive references (random, fly-at-target);
 :mod:`.iapf`, :mod:`.vrb` and :mod:`.leader` the classical formation baselines of the paper's
-Table I, and :mod:`.slot_planner` the privileged teacher of the DAgger stage. All of them share
+Table I, :mod:`.slot_planner` the privileged teacher of the DAgger stage, and :mod:`.sensor_planner`
+the same teacher avoiding obstacles from each UAV's own voxel map. All of them share
 :class:`~gym_uav_formation.baselines.common.PrimitiveMapper` to fly through the same action space
 as the learned policy.
 """

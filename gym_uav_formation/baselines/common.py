@@ -144,7 +144,6 @@ class PrimitiveMapper:
         rows = np.arange(n)
         return index[rows, best].astype(np.int64), refine[rows, best].astype(np.float32)
 
-
     @property
     def checks_clearance(self) -> bool:
         """Whether candidates pay for clearance violations (any margin set)."""

@@ -62,7 +62,7 @@ class SensorMapper(PrimitiveMapper):
         super().__init__(env, **kwargs)
         _check_sensor_args(sensor_margin, behind)
         self.sensor_margin, self.behind, self.open_far_face = float(sensor_margin), behind, bool(open_far_face)
-        self.sensor = env._sensor_config
+        self.sensor = env.sensor_config
         self.voxels: Optional[np.ndarray] = None
 
     @property
@@ -129,7 +129,7 @@ class SensorPlannerController(IAPFController):
         if self.env is None:
             raise RuntimeError("call reset(env_info) before act()")
         env = self.env
-        voxels = np.zeros((env.num_uavs,) + env._voxel_shape, dtype=np.float32)
+        voxels = np.zeros((env.num_uavs,) + env.sensor_config.image_shape, dtype=np.float32)
         for agent, obs in observations.items():
             voxels[env.agent_index[agent]] = obs["voxels"]
         self.mapper.voxels = voxels

@@ -485,6 +485,11 @@ class FormationTrackingEnv(ParallelEnv):
         return {"library": self.library, "bounds": self.refinement_bounds, "timing": self.segment_timing}
 
     @property
+    def sensor_config(self) -> SensorConfig:
+        """The voxel window's configuration (extents, resolution): what ``obs["voxels"]`` is a picture of."""
+        return self._sensor_config
+
+    @property
     def mask_kwargs(self) -> dict:
         """Keywords of :func:`~gym_uav_formation.action_mask.primitive_mask` that reproduce this env's ``primitive_mask``."""
         return {"config": self.mask_config, "sensor": self._sensor_config, "params": self.world.params, **self.planner_kwargs}
