@@ -38,7 +38,8 @@ from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output
 from tqdm.auto import tqdm
 
 from gym_uav_formation.action_mask import MaskConfig
-from gym_uav_formation.baselines import IAPFController, SensorPlannerController, SlotPlannerController, VRBController
+from gym_uav_formation.baselines import (IAPFController, LocalPlannerController, SensorPlannerController,
+                                         SlotPlannerController, VRBController)
 from gym_uav_formation.rewards import RewardConfig
 from policies.controllers import PolicyController
 from policies.imitation import Dataset, behaviour_clone, collect
@@ -46,7 +47,7 @@ from policies.mappo import MAPPO
 from policies.vec_env import make_formation_vec_env
 
 EXPERTS = {"iapf": IAPFController, "vrb": VRBController, "slot-planner": SlotPlannerController,
-           "sensor-planner": SensorPlannerController}
+           "sensor-planner": SensorPlannerController, "local-planner": LocalPlannerController}
 
 
 @dataclass

@@ -67,6 +67,7 @@ BUILTIN: dict[str, str] = {
     "leader": "gym_uav_formation.baselines.leader:LeaderFollowerController",
     "slot-planner": "gym_uav_formation.baselines.slot_planner:SlotPlannerController",
     "sensor-planner": "gym_uav_formation.baselines.sensor_planner:SensorPlannerController",
+    "local-planner": "gym_uav_formation.baselines.sensor_planner:LocalPlannerController",
 }
 
 SHIELD_SUFFIX = "+shield"

@@ -7,6 +7,7 @@ import pytest
 
 from gym_uav_formation.baselines import (
     FlyAtTargetController,
+    LocalPlannerController,
     PrimitiveMapper,
     SensorMapper,
     SensorPlannerController,
@@ -103,7 +104,8 @@ def test_sensor_planner_reads_no_map(monkeypatch):
     env.close()
 
 
-def test_sensor_planner_flies_paper_high_clear_of_cylinders():
+@pytest.mark.parametrize("cls", [SensorPlannerController, LocalPlannerController])
+def test_sensor_planner_flies_paper_high_clear_of_cylinders(cls):
     """Kinematic paper-high: every UAV survives, and it collides far less than flying straight at the target."""
     def episode(ctrl, seed):
         env = _env(obstacle_density="high", max_steps=60)
@@ -116,7 +118,7 @@ def test_sensor_planner_flies_paper_high_clear_of_cylinders():
         env.close()
         return m
 
-    ours = [episode(SensorPlannerController(), s) for s in (0, 1)]
+    ours = [episode(cls(), s) for s in (0, 1)]
     naive = [episode(FlyAtTargetController(), s) for s in (0, 1)]
     assert all(m["survivors"] == 6 for m in ours)
     assert np.mean([m["collision_rate_pct"] for m in ours]) < 0.5 * np.mean([m["collision_rate_pct"] for m in naive]) + 1e-9
@@ -139,4 +141,33 @@ def test_sensor_planner_rejects_bad_settings():
         SensorPlannerController().act({})
     with pytest.raises(ValueError, match="env_info"):
         SensorPlannerController().reset({})
+    env.close()
+
+
+def test_local_planner_needs_no_slot_identity(monkeypatch):
+    """Rotating the formation template leaves the local planner's goals as they are (the Laplacian error is
+    rotation invariant) and moves the slot planner's; its gradient is the observation's ``self[9:12]``."""
+    from gym_uav_formation.baselines.sensor_planner import formation_gradients
+
+    env = _env(obstacle_density="high")
+    obs, _ = env.reset(seed=2)
+    ours, theirs = LocalPlannerController(), SlotPlannerController()
+    for c in (ours, theirs):
+        c.reset(_info(env, 2))
+    for _ in range(3):
+        obs, *_ = env.step(ours.act({a: obs[a] for a in env.agents}))
+    s = env.world.state
+    grad = formation_gradients(s.pos, env.alive, env.schedule.template_at(env.time))
+    seen = np.stack([obs[a]["self"][9:12] for a in env.possible_agents])
+    np.testing.assert_allclose(heading_rotation(grad, -env.headings()), seen, rtol=1e-4, atol=1e-6)
+    before = ours.command(), theirs.command()
+    c, sn = np.cos(1.0), np.sin(1.0)
+    rot = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
+    original = env.schedule.template_at
+    monkeypatch.setattr(env.schedule, "template_at", lambda t: original(t) @ rot.T)
+    after = ours.command(), theirs.command()
+    np.testing.assert_allclose(after[0][1], before[0][1], atol=1e-9)
+    assert np.abs(after[1][1] - before[1][1]).max() > 0.1
+    with pytest.raises(ValueError, match="shape_gain"):
+        LocalPlannerController(shape_gain=-1.0)
     env.close()

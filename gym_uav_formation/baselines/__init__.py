@@ -13,8 +13,9 @@ from gym_uav_formation.baselines.iapf import IAPFController
 from gym_uav_formation.baselines.leader import LeaderFollowerController
 from gym_uav_formation.baselines.reference import FlyAtTargetController, RandomController
 from gym_uav_formation.baselines.slot_planner import SlotPlannerController
-from gym_uav_formation.baselines.sensor_planner import SensorMapper, SensorPlannerController
+from gym_uav_formation.baselines.sensor_planner import LocalPlannerController, SensorMapper, SensorPlannerController
 from gym_uav_formation.baselines.vrb import VRBController
 
 __all__ = ["RandomController", "FlyAtTargetController", "IAPFController", "VRBController", "LeaderFollowerController",
-           "SlotPlannerController", "SensorPlannerController", "PrimitiveMapper", "SensorMapper"]
+           "SlotPlannerController", "SensorPlannerController", "LocalPlannerController", "PrimitiveMapper",
+           "SensorMapper"]

@@ -30,8 +30,10 @@ from typing import Any, Optional
 
 import numpy as np
 
-from gym_uav_formation.baselines.common import ActionDict, PrimitiveMapper, actions_for
+from gym_uav_formation.baselines.common import ActionDict, PrimitiveMapper, actions_for, target_ahead
+from gym_uav_formation.baselines.fields import clip_norm, neighbour_repulsion
 from gym_uav_formation.baselines.iapf import IAPFController
+from gym_uav_formation.formation.laplacian import formation_error_and_gradient
 from gym_uav_formation.planning import heading_rotation
 from gym_uav_formation.shield import eroded_depth, point_clearance
 
@@ -135,3 +137,50 @@ class SensorPlannerController(IAPFController):
         self.mapper.voxels = voxels
         index, refine = self.mapper(*self.command())
         return actions_for(list(observations), env, index, refine)
+
+
+class LocalPlannerController(SensorPlannerController):
+    """The sensor planner with a formation goal made only of what each UAV observes: no slot identity.
+
+    The slot planners aim every UAV at ``target + template[i]``, which fixes the formation's rotation
+    and each UAV's place in it: neither is in the observation. Here each UAV's velocity is the
+    estimated target velocity, plus ``attraction`` times the live swarm centroid's offset from the
+    estimated target (the centroid is the mean of the ``nodes`` positions), minus ``shape_gain``
+    times the gradient of the Laplacian formation error (``obs["self"][9:12]``), plus IAPF's
+    neighbour repulsion. That error is invariant to rotating, translating and scaling the swarm, so
+    any rotation of the formation is as good as another, and the repulsion keeps the spacing from
+    collapsing. Obstacles come from the UAV's own voxel map, as in :class:`SensorPlannerController`.
+
+    Args:
+        shape_gain: gain on the formation-error gradient [m^2/s] (the gradient is in 1/m).
+        **kwargs: the keywords of :class:`SensorPlannerController`.
+    """
+
+    name = "local-planner"
+
+    def __init__(self, shape_gain: float = 20.0, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        if not (np.isfinite(shape_gain) and shape_gain >= 0):
+            raise ValueError(f"shape_gain must be finite and >= 0, got {shape_gain!r}")
+        self.shape_gain = float(shape_gain)
+
+    def command(self) -> tuple[np.ndarray, np.ndarray]:
+        """World-frame goal positions and velocities (N, 3) one decision ahead."""
+        env = self.env
+        s, dt, live = env.world.state, env.decision_period, env.alive
+        target, est_v, _ = target_ahead(env)
+        grad = formation_gradients(s.pos, live, env.schedule.template_at(env.time))
+        centroid = s.pos[live].mean(axis=0) if live.any() else target
+        vel = est_v + self.attraction * (target - centroid - est_v * dt) - self.shape_gain * grad
+        vel = vel + neighbour_repulsion(s.pos, live, self.safe_distance, self.neighbour_gain)
+        vel = clip_norm(vel, self.max_speed)
+        return s.pos + vel * dt, vel
+
+
+def formation_gradients(pos: np.ndarray, live: np.ndarray, template: np.ndarray) -> np.ndarray:
+    """(N, 3) gradient of the live swarm's Laplacian formation error (zero for dead UAVs, or below two alive):
+    the ``grad f_i`` of the observation's ``self[9:12]``, in the world frame."""
+    grad = np.zeros_like(pos, dtype=float)
+    if live.sum() >= 2:
+        grad[live] = formation_error_and_gradient(pos[live], template[live])[1]
+    return grad
