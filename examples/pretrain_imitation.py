@@ -10,8 +10,9 @@ every visited state with the expert's action. The student flies with its primiti
 refines a trained policy in full physics (the campaign's DAgger stage,
 policies/pretrained/campaign/README.md).
 ``--scenario a,b,c`` cycles the episodes of a round over several scenarios; ``--expert slot-planner``
-(IAPF without its obstacle field) and ``--expert sensor-planner`` (the same, avoiding obstacles
-from each UAV's own voxel map) are the campaign's teachers. After each round the policy is
+(IAPF without its obstacle field), ``--expert sensor-planner`` (the same, avoiding obstacles
+from each UAV's own voxel map) and ``--expert local-planner`` (the sensor planner keeping the
+formation from observed quantities only) are the campaign's teachers. After each round the policy is
 re-fitted on everything collected so far (``--bc-loss nll`` or ``ce-mse``); ``--data`` starts from
 an earlier run's samples, and ``--rounds 0 --data`` only refits them. The experts read the env
 (IAPF, VRB and the slot planner also its obstacle map); the student only gets its own observation

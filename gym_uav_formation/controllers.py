@@ -11,8 +11,9 @@ A *controller* drives every UAV of a :class:`~gym_uav_formation.envs.FormationTr
 :func:`make_controller` builds one from a *spec*:
 
 - a built-in name (:data:`BUILTIN`: ``random``, ``fly-at-target``, ``iapf``, ``vrb``, ``leader``, and
-  ``slot-planner``, the privileged DAgger teacher, and ``sensor-planner``, its variant that avoids
-  obstacles from each UAV's own voxel map);
+  ``slot-planner``, the privileged DAgger teacher, ``sensor-planner``, its variant that avoids
+  obstacles from each UAV's own voxel map, and ``local-planner``, which also keeps the formation
+  from observed quantities only);
 - the name of an entry point in the group :data:`ENTRY_POINT_GROUP` of any installed distribution,
   e.g. in its ``pyproject.toml``::
 

@@ -22,6 +22,10 @@ The target comes from the same Kalman filter as the policy's observation, the ne
 and velocities are those of ``obs["nodes"]``, and the formation template is the task's. Unlike the
 paper's IAPF and VRB baselines and the slot planner, it never reads the obstacle map. It still
 plans from the UAV's true state (position, velocity and acceleration), as every baseline here does.
+
+:class:`LocalPlannerController` (``local-planner``) goes one step further: its formation goal is
+made of what the observation carries (the swarm's centroid from ``nodes``, the Laplacian gradient
+of ``self[9:12]``), so no UAV needs to know which slot of the template is its own.
 """
 
 from __future__ import annotations
