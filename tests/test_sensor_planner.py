@@ -147,8 +147,6 @@ def test_sensor_planner_rejects_bad_settings():
 def test_local_planner_needs_no_slot_identity(monkeypatch):
     """Rotating the formation template leaves the local planner's goals as they are (the Laplacian error is
     rotation invariant) and moves the slot planner's; its gradient is the observation's ``self[9:12]``."""
-    from gym_uav_formation.baselines.sensor_planner import formation_gradients
-
     env = _env(obstacle_density="high")
     obs, _ = env.reset(seed=2)
     ours, theirs = LocalPlannerController(), SlotPlannerController()
@@ -156,8 +154,7 @@ def test_local_planner_needs_no_slot_identity(monkeypatch):
         c.reset(_info(env, 2))
     for _ in range(3):
         obs, *_ = env.step(ours.act({a: obs[a] for a in env.agents}))
-    s = env.world.state
-    grad = formation_gradients(s.pos, env.alive, env.schedule.template_at(env.time))
+    grad = env.formation_gradient()  # what the planner reads
     seen = np.stack([obs[a]["self"][9:12] for a in env.possible_agents])
     np.testing.assert_allclose(heading_rotation(grad, -env.headings()), seen, rtol=1e-4, atol=1e-6)
     before = ours.command(), theirs.command()

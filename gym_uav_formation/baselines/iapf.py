@@ -58,8 +58,12 @@ class IAPFController:
 
     def reset(self, env_info: Optional[dict] = None) -> None:
         self.env = require_env(env_info, "IAPFController")
-        self.mapper = PrimitiveMapper(self.env, obstacle_margin=self.obstacle_margin,
-                                      neighbour_margin=self.neighbour_margin, primitives=self.primitives)
+        self.mapper = self._make_mapper()
+
+    def _make_mapper(self) -> PrimitiveMapper:
+        """The map from goals to actions, built at reset with the env (subclasses change the clearance cost)."""
+        return PrimitiveMapper(self.env, obstacle_margin=self.obstacle_margin,
+                               neighbour_margin=self.neighbour_margin, primitives=self.primitives)
 
     def command(self) -> tuple[np.ndarray, np.ndarray]:
         """World-frame goal positions and velocities (N, 3) one decision ahead."""

@@ -36,8 +36,7 @@ import numpy as np
 
 from gym_uav_formation.baselines.common import ActionDict, PrimitiveMapper, actions_for, target_ahead
 from gym_uav_formation.baselines.fields import clip_norm, neighbour_repulsion
-from gym_uav_formation.baselines.iapf import IAPFController
-from gym_uav_formation.formation.laplacian import formation_error_and_gradient
+from gym_uav_formation.baselines.slot_planner import SlotPlannerController
 from gym_uav_formation.planning import heading_rotation
 from gym_uav_formation.shield import eroded_depth, point_clearance
 
@@ -98,7 +97,7 @@ class SensorMapper(PrimitiveMapper):
         return t * np.maximum(-clear.min(axis=-1), 0.0) ** 2
 
 
-class SensorPlannerController(IAPFController):
+class SensorPlannerController(SlotPlannerController):
     """The slot planner with the obstacle cost of its own sensing (module docstring).
 
     Args:
@@ -106,30 +105,26 @@ class SensorPlannerController(IAPFController):
         check_horizon: look-ahead of the clearance test [s].
         behind: see :class:`SensorMapper`.
         open_far_face: see :class:`SensorMapper`.
-        **kwargs: the other keywords of :class:`IAPFController` (not ``repulsion`` or ``influence``:
-            there is no obstacle field).
+        **kwargs: the other keywords of :class:`SlotPlannerController` (so of IAPF, less ``repulsion``
+            and ``influence``).
     """
 
     name = "sensor-planner"
 
     def __init__(self, obstacle_margin: float = 0.4, check_horizon: float = 2.0, behind: Optional[float] = 0.3,
                  open_far_face: bool = True, **kwargs: Any) -> None:
-        fixed = sorted({"repulsion", "influence"} & set(kwargs))
-        if fixed:
-            raise TypeError(f"SensorPlannerController has no obstacle field: it takes no {', '.join(fixed)}")
-        super().__init__(repulsion=0.0, obstacle_margin=None, **kwargs)
+        super().__init__(obstacle_margin=None, **kwargs)  # the map's margin: this planner reads no map
         if not (np.isfinite(check_horizon) and check_horizon > 0):
             raise ValueError(f"check_horizon must be > 0 s, got {check_horizon!r}")
         _check_sensor_args(obstacle_margin, behind)
         self.sensor_kwargs = dict(sensor_margin=obstacle_margin, behind=behind, open_far_face=open_far_face)
         self.check_horizon = float(check_horizon)
 
-    def reset(self, env_info: Optional[dict] = None) -> None:
-        super().reset(env_info)
+    def _make_mapper(self) -> SensorMapper:
         if self.env.sensor is None:
-            raise ValueError("SensorPlannerController needs the voxel sensor (sensing is None in this env)")
-        self.mapper = SensorMapper(self.env, neighbour_margin=self.neighbour_margin, primitives=self.primitives,
-                                   check_horizon=self.check_horizon, coast=True, **self.sensor_kwargs)
+            raise ValueError(f"{type(self).__name__} needs the voxel sensor (sensing is None in this env)")
+        return SensorMapper(self.env, neighbour_margin=self.neighbour_margin, primitives=self.primitives,
+                            check_horizon=self.check_horizon, coast=True, **self.sensor_kwargs)
 
     def act(self, observations: dict) -> ActionDict:
         if self.env is None:
@@ -173,18 +168,10 @@ class LocalPlannerController(SensorPlannerController):
         env = self.env
         s, dt, live = env.world.state, env.decision_period, env.alive
         target, est_v, _ = target_ahead(env)
-        grad = formation_gradients(s.pos, live, env.schedule.template_at(env.time))
+        grad = env.formation_gradient()
         centroid = s.pos[live].mean(axis=0) if live.any() else target
         vel = est_v + self.attraction * (target - centroid - est_v * dt) - self.shape_gain * grad
         vel = vel + neighbour_repulsion(s.pos, live, self.safe_distance, self.neighbour_gain)
         vel = clip_norm(vel, self.max_speed)
         return s.pos + vel * dt, vel
 
-
-def formation_gradients(pos: np.ndarray, live: np.ndarray, template: np.ndarray) -> np.ndarray:
-    """(N, 3) gradient of the live swarm's Laplacian formation error (zero for dead UAVs, or below two alive):
-    the ``grad f_i`` of the observation's ``self[9:12]``, in the world frame."""
-    grad = np.zeros_like(pos, dtype=float)
-    if live.sum() >= 2:
-        grad[live] = formation_error_and_gradient(pos[live], template[live])[1]
-    return grad

@@ -32,5 +32,5 @@ class SlotPlannerController(IAPFController):
     def __init__(self, **kwargs: Any) -> None:
         fixed = sorted({"repulsion", "influence"} & set(kwargs))
         if fixed:
-            raise TypeError(f"SlotPlannerController has no obstacle field: it takes no {', '.join(fixed)}")
+            raise TypeError(f"{type(self).__name__} has no obstacle field: it takes no {', '.join(fixed)}")
         super().__init__(repulsion=0.0, **kwargs)

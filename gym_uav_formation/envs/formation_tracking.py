@@ -542,13 +542,20 @@ class FormationTrackingEnv(ParallelEnv):
         out |= s.rotation[:, 2, 2] < 0.0  # flipped: body z below the horizon
         return out
 
-    def _graph(self, s, est_vel: np.ndarray):
-        """Formation gradient (N, 3) and conflict intensity (N,) of the live swarm."""
+    def formation_gradient(self) -> np.ndarray:
+        """(N, 3) world-frame gradient [1/m] of the live swarm's Laplacian formation error: the
+        ``grad f_i`` of ``obs["self"][9:12]`` before its rotation into the heading frame (zero for dead
+        UAVs, and for all while fewer than two are alive)."""
         grad = np.zeros((self.num_uavs, 3))
         live = self.alive
         if live.sum() >= 2:
-            _, g = formation_error_and_gradient(s.pos[live], self.schedule.template_at(self.time)[live])
+            _, g = formation_error_and_gradient(self.world.state.pos[live], self.schedule.template_at(self.time)[live])
             grad[live] = g
+        return grad
+
+    def _graph(self, s, est_vel: np.ndarray):
+        """Formation gradient (N, 3) and conflict intensity (N,) of the live swarm (``s`` is ``world.state``)."""
+        grad = self.formation_gradient()
         kappa = conflict_intensity(s.vel - est_vel, grad)
         return grad, kappa
 
