@@ -27,6 +27,9 @@ import torch
 from gym_uav_formation.envs import FormationTrackingEnv
 
 OBS_KEYS = ("self", "voxels", "nodes", "edges", "mask")
+SOFT_KEYS = ("primitive_mask", "refine_all", "cost_all")
+"""Optional per-sample arrays of soft labels: the observation's primitive mask (K,), and the expert's
+best refinement (K, 9) and cost (K,) for every primitive (:meth:`IAPFController.primitive_labels`)."""
 
 
 @dataclass
@@ -37,11 +40,21 @@ class Dataset:
     state: list[np.ndarray] = field(default_factory=list)
     actions: list[np.ndarray] = field(default_factory=list)
     returns: list[np.ndarray] = field(default_factory=list)
+    soft: dict[str, list[np.ndarray]] = field(default_factory=lambda: {k: [] for k in SOFT_KEYS})
+
+    @property
+    def has_soft_labels(self) -> bool:
+        """Whether every sample carries the soft labels of :data:`SOFT_KEYS`."""
+        return bool(self.actions) and all(sum(len(c) for c in self.soft[k]) == len(self) for k in SOFT_KEYS)
 
     def __len__(self) -> int:
         return sum(len(a) for a in self.actions)
 
-    def add_episode(self, obs: dict[str, list], state: list, actions: list, rewards: list, gamma: float) -> None:
+    def add_episode(self, obs: dict[str, list], state: list, actions: list, rewards: list, gamma: float,
+                    soft: Optional[dict[str, list]] = None) -> None:
+        """One agent's episode; ``soft``: its :data:`SOFT_KEYS` arrays per step (all samples have them or none)."""
+        if bool(soft) != bool(any(self.soft.values())) and self.actions:
+            raise ValueError("a dataset's samples must all have soft labels or none")
         rewards = np.asarray(rewards, dtype=np.float64)
         ret = np.zeros_like(rewards)
         acc = 0.0
@@ -54,6 +67,8 @@ class Dataset:
         self.state.append(np.stack(state).astype(np.float32))
         self.actions.append(np.stack(actions).astype(np.float32))
         self.returns.append(ret.astype(np.float32))
+        for k in SOFT_KEYS if soft else ():
+            self.soft[k].append(np.stack(soft[k]).astype(np.int8 if k == "primitive_mask" else np.float32))
 
     def save(self, path) -> None:
         """Write every sample to one ``.npz`` (uncompressed; voxels stay uint8)."""
@@ -72,6 +87,9 @@ class Dataset:
             data.state.append(f["state"])
             data.actions.append(f["actions"])
             data.returns.append(f["returns"])
+            if all(k in f.files for k in SOFT_KEYS):
+                for k in SOFT_KEYS:
+                    data.soft[k].append(f[k])
         return data
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -79,11 +97,13 @@ class Dataset:
         (a round's fit after its save) copies nothing; the arrays are the dataset's own, not copies."""
         if not self.actions:
             raise ValueError("the dataset is empty")
-        for chunks in (*self.obs.values(), self.state, self.actions, self.returns):
+        soft = self.soft if self.has_soft_labels else {}
+        for chunks in (*self.obs.values(), self.state, self.actions, self.returns, *soft.values()):
             if len(chunks) > 1:
                 chunks[:] = [np.concatenate(chunks)]
         out = {k: v[0] for k, v in self.obs.items()}
         out.update(state=self.state[0], actions=self.actions[0], returns=self.returns[0])
+        out.update({k: v[0] for k, v in soft.items()})
         return out
 
 
@@ -94,7 +114,8 @@ def expert_flat_actions(actions: dict[str, dict[str, Any]]) -> dict[str, np.ndar
 
 def collect(env_kwargs: dict, expert_factory: Callable[[], Any], seeds: Sequence[int], *,
             student: Optional[Any] = None, beta: float = 1.0, gamma: float = 0.99, rng_seed: int = 0,
-            dataset: Optional[Dataset] = None, progress: Optional[Callable[[int, dict], None]] = None) -> Dataset:
+            dataset: Optional[Dataset] = None, progress: Optional[Callable[[int, dict], None]] = None,
+            soft_labels: bool = False) -> Dataset:
     """Play one episode per seed and return the expert-labelled samples (appended to ``dataset``).
 
     Args:
@@ -104,11 +125,20 @@ def collect(env_kwargs: dict, expert_factory: Callable[[], Any], seeds: Sequence
         student: a controller flown with probability ``1 - beta`` per step (None: always the expert).
         beta: probability that the expert's action is executed at a step.
         gamma: discount of the stored returns.
+        soft_labels: also store every primitive's best refinement and cost (the expert's
+            ``primitive_labels``, whose least-cost primitive is its action) and the observation's
+            ``primitive_mask``, for ``behaviour_clone(loss="soft")``. Needs an env with the mask entry.
     """
     data = dataset if dataset is not None else Dataset()
     rng = np.random.default_rng(rng_seed)
     env = FormationTrackingEnv(**env_kwargs)
     expert = expert_factory()
+    if soft_labels and not hasattr(expert, "primitive_labels"):
+        env.close()
+        raise TypeError(f"soft labels need an expert with primitive_labels(); {type(expert).__name__} has none")
+    if soft_labels and not env.use_primitive_mask:
+        env.close()
+        raise ValueError("soft labels need the env's primitive_mask observation entry")
     try:
         for seed in seeds:
             obs, _ = env.reset(seed=int(seed))
@@ -117,13 +147,23 @@ def collect(env_kwargs: dict, expert_factory: Callable[[], Any], seeds: Sequence
             expert.reset(info)
             if student is not None:
                 student.reset(info)
-            per_agent = {a: {"obs": {k: [] for k in OBS_KEYS}, "state": [], "actions": [], "rewards": []}
-                         for a in env.possible_agents}
+            per_agent = {a: {"obs": {k: [] for k in OBS_KEYS}, "state": [], "actions": [], "rewards": [],
+                             "soft": {k: [] for k in SOFT_KEYS}} for a in env.possible_agents}
             metrics = {}
             while env.agents:
                 live = {a: obs[a] for a in env.agents}
                 state = env.state()
-                labels = expert.act(live)
+                if soft_labels:
+                    per_primitive = expert.primitive_labels(live)
+                    labels = {}
+                    for a, (refine_all, cost_all) in per_primitive.items():
+                        k = int(np.argmin(cost_all))
+                        labels[a] = {"primitive": k, "refine": refine_all[k].copy()}
+                        per_agent[a]["soft"]["primitive_mask"].append(live[a]["primitive_mask"])
+                        per_agent[a]["soft"]["refine_all"].append(refine_all)
+                        per_agent[a]["soft"]["cost_all"].append(cost_all)
+                else:
+                    labels = expert.act(live)
                 flat = expert_flat_actions(labels)
                 executed = labels if (student is None or rng.random() < beta) else student.act(live)
                 for a in live:
@@ -139,12 +179,29 @@ def collect(env_kwargs: dict, expert_factory: Callable[[], Any], seeds: Sequence
                         metrics = infos[a]["episode"]
             for buf in per_agent.values():
                 if buf["actions"]:
-                    data.add_episode(buf["obs"], buf["state"], buf["actions"], buf["rewards"], gamma)
+                    data.add_episode(buf["obs"], buf["state"], buf["actions"], buf["rewards"], gamma,
+                                     soft=buf["soft"] if soft_labels else None)
             if progress is not None:
                 progress(int(seed), metrics)
     finally:
         env.close()
     return data
+
+
+LOSSES = ("nll", "ce-mse", "soft")
+
+
+def _soft_targets(arrays: dict[str, np.ndarray], idx: np.ndarray,
+                  temperature: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Soft primitive targets (B, K), the allowed primitives as 0/1 (B, K) and the expert's refinements (B, K, 9).
+
+    A row whose mask allows nothing allows everything (as :func:`policies.distribution.apply_primitive_mask`).
+    """
+    allowed = torch.as_tensor(arrays["primitive_mask"][idx]) > 0
+    allowed = allowed | ~allowed.any(dim=1, keepdim=True)
+    cost = torch.as_tensor(arrays["cost_all"][idx], dtype=torch.float32).masked_fill(~allowed, float("inf"))
+    target = torch.softmax(-(cost - cost.min(dim=1, keepdim=True).values) / temperature, dim=1)
+    return target, allowed.float(), torch.as_tensor(arrays["refine_all"][idx], dtype=torch.float32)
 
 
 def _batch(arrays: dict[str, np.ndarray], idx: np.ndarray) -> dict[str, torch.Tensor]:
@@ -155,7 +212,7 @@ def _batch(arrays: dict[str, np.ndarray], idx: np.ndarray) -> dict[str, torch.Te
 
 def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: int = 5, batch_size: int = 256,
                     learning_rate: float = 3e-4, value_coef: float = 0.5, fit_value: bool = True, seed: int = 0,
-                    loss: str = "nll", refine_weight: float = 10.0,
+                    loss: str = "nll", refine_weight: float = 10.0, soft_temperature: float = 1e-3,
                     log: Optional[Callable[[int, dict], None]] = None) -> list[dict]:
     """Fit ``policy`` (a :class:`~policies.policy.GraphMAPPOPolicy`) to the expert actions in ``data``.
 
@@ -165,16 +222,33 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
     Gaussian's ``log_std`` is left as it is. Why: at the campaign's ``log_std`` of -3 the refinement
     part of the NLL is about 20 nats with gradients ``1 / sigma^2`` = 400 times its error, so under
     gradient clipping the primitive's logits barely move (the primitive accuracy stays flat over
-    epochs). With ``fit_value``, either adds ``value_coef`` times the MSE of the value head on
+    epochs).
+
+    ``loss="soft"`` needs the soft labels of :data:`SOFT_KEYS` (``collect(..., soft_labels=True)``)
+    and trains the *masked* distribution, as it is deployed. Its primitive target is
+    ``softmax(-(cost_k - min cost) / soft_temperature)`` over the primitives the sample's mask
+    allows, and its refinement term is the squared error of *every* allowed primitive's refinement
+    mean against the expert's best refinement of that primitive, averaged over them, times
+    ``refine_weight``. Why: the expert's single label is a noisy pick among primitives that reach
+    its goal about equally well (the hard labels plateau at about 69 % accuracy), and a student that
+    picks another of them then flies that primitive with a refinement nobody taught it. The metrics
+    then compare with the best *allowed* primitive and its refinement.
+
+    With ``fit_value``, each loss adds ``value_coef`` times the MSE of the value head on
     ValueNorm-normalized returns. Returns per-epoch means of the losses and the primitive accuracy
     of the deterministic action.
     """
-    if loss not in ("nll", "ce-mse"):
-        raise ValueError(f"loss must be 'nll' or 'ce-mse', got {loss!r}")
+    if loss not in LOSSES:
+        raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
     arrays = data.arrays() if isinstance(data, Dataset) else data
     n = len(arrays["actions"])
     if n == 0:
         raise ValueError("the dataset is empty")
+    soft = loss == "soft"
+    if soft and not all(k in arrays for k in SOFT_KEYS):
+        raise ValueError(f"loss='soft' needs the soft labels {SOFT_KEYS} (collect(..., soft_labels=True))")
+    if soft and not (np.isfinite(soft_temperature) and soft_temperature > 0):
+        raise ValueError(f"soft_temperature must be > 0, got {soft_temperature!r}")
     gen = np.random.default_rng(seed)
     optim = torch.optim.Adam(policy.parameters(), lr=learning_rate)
     returns = torch.as_tensor(arrays["returns"])
@@ -184,18 +258,33 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
     policy.set_training_mode(True)
     for epoch in range(epochs):
         order = gen.permutation(n)
-        sums = {"nll": 0.0, "primitive_ce": 0.0, "refine_mse": 0.0, "value_loss": 0.0, "primitive_accuracy": 0.0}
+        sums = {"nll": 0.0, "primitive_ce": 0.0, "refine_mse": 0.0, "value_loss": 0.0, "primitive_accuracy": 0.0,
+                **({"soft_ce": 0.0, "refine_mse_all": 0.0} if soft else {})}
         for start in range(0, n, batch_size):
             idx = order[start:start + batch_size]
             obs = _batch(arrays, idx)
-            actions = torch.as_tensor(arrays["actions"][idx])
             features = policy.extract_features(obs)
             latent_pi, latent_vf = policy.mlp_extractor(features)
-            dist = policy._get_action_dist_from_latent(latent_pi)
+            if soft:
+                target, allowed, refine_all = _soft_targets(arrays, idx, soft_temperature)
+                dist = policy._get_action_dist_from_latent(latent_pi, allowed)
+                best = target.argmax(dim=1)
+                actions = torch.cat([best[:, None].float(), refine_all[torch.arange(len(idx)), best]], dim=1)
+            else:
+                actions = torch.as_tensor(arrays["actions"][idx])
+                dist = policy._get_action_dist_from_latent(latent_pi)
             lp_d, lp_p = dist.log_prob_parts(actions)
             nll, ce = -(lp_d + lp_p).mean(), -lp_d.mean()
             mse = ((actions[:, 1:] - dist.refine_mean(dist.primitive_index(actions))) ** 2).sum(dim=-1).mean()
-            total = nll if loss == "nll" else ce + refine_weight * mse
+            if soft:
+                soft_ce = -(target * dist.distribution.logits).sum(dim=1).mean()  # logits are log-probabilities
+                weight = allowed / allowed.sum(dim=1, keepdim=True)
+                mse_all = (weight * ((dist.refine_means_all() - refine_all) ** 2).sum(dim=-1)).sum(dim=1).mean()
+                total = soft_ce + refine_weight * mse_all
+                sums["soft_ce"] += float(soft_ce.detach()) * len(idx)
+                sums["refine_mse_all"] += float(mse_all.detach()) * len(idx)
+            else:
+                total = nll if loss == "nll" else ce + refine_weight * mse
             if fit_value:
                 target = returns[idx]
                 if policy.use_value_norm:

@@ -118,6 +118,30 @@ class PrimitiveMapper:
     def __call__(self, goal_pos: np.ndarray, goal_vel: np.ndarray,
                  live: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray]:
         """Actions (index (N,), refine (N, 9)) of all UAVs for world-frame goals (N, 3) one decision ahead."""
+        index, refine, cost = self.scored(goal_pos, goal_vel)
+        best = np.argmin(cost, axis=1)
+        rows = np.arange(len(index))
+        return index[rows, best].astype(np.int64), refine[rows, best].astype(np.float32)
+
+    def per_primitive(self, goal_pos: np.ndarray, goal_vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each primitive's best candidate: refinements (N, K, 9) and their costs (N, K).
+
+        The primitive of least cost with its refinement is what :meth:`__call__` returns (ties go to
+        the lower index in both). Imitation learning uses the rest as soft labels: which primitives
+        are nearly as good, and how each would be refined. Needs ``primitives="all"``.
+        """
+        if self.primitives != "all":
+            raise ValueError(f"per_primitive needs primitives='all', not {self.primitives!r}")
+        index, refine, cost = self.scored(goal_pos, goal_vel)
+        n, k = len(index), self.library.n_primitives
+        cost = cost.reshape(n, k, -1)  # candidates are primitive-major (see candidates)
+        best = np.argmin(cost, axis=2)
+        rows, cols = np.arange(n)[:, None], np.arange(k)[None]
+        return (refine.reshape(n, k, -1, 9)[rows, cols, best].astype(np.float32),
+                cost[rows, cols, best].astype(np.float32))
+
+    def scored(self, goal_pos: np.ndarray, goal_vel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every candidate and its cost: index (N, C), refine (N, C, 9), cost (N, C)."""
         env = self.env
         s = env.world.state
         n = env.num_uavs
@@ -140,9 +164,7 @@ class PrimitiveMapper:
         cost = np.sum((p - goal_pos[:, None]) ** 2, -1) + self.velocity_weight * np.sum((v - goal_vel[:, None]) ** 2, -1)
         if self.checks_clearance:
             cost = cost + self.safety_weight * self._overlap(traj, s.pos, s.vel, n, c)
-        best = np.argmin(cost, axis=1)
-        rows = np.arange(n)
-        return index[rows, best].astype(np.int64), refine[rows, best].astype(np.float32)
+        return index, refine, cost
 
     @property
     def checks_clearance(self) -> bool:

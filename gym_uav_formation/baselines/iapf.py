@@ -87,7 +87,22 @@ class IAPFController:
         return pos + vel * dt, vel
 
     def act(self, observations: dict) -> ActionDict:
-        if self.env is None:
-            raise RuntimeError("call reset(env_info) before act()")
+        self._prepare(observations)
         index, refine = self.mapper(*self.command())
         return actions_for(list(observations), self.env, index, refine)
+
+    def primitive_labels(self, observations: dict) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Per agent of ``observations``: every primitive's best refinement (K, 9) and its cost (K,).
+
+        The same search as :meth:`act`, which flies the primitive of least cost
+        (:meth:`PrimitiveMapper.per_primitive`); imitation learning uses the others as soft labels.
+        """
+        self._prepare(observations)
+        refine, cost = self.mapper.per_primitive(*self.command())
+        idx = self.env.agent_index
+        return {a: (refine[idx[a]], cost[idx[a]]) for a in observations}
+
+    def _prepare(self, observations: dict) -> None:
+        """Before a search: check the controller is reset (subclasses also read the observations)."""
+        if self.env is None:
+            raise RuntimeError("call reset(env_info) before act()")

@@ -34,7 +34,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from gym_uav_formation.baselines.common import ActionDict, PrimitiveMapper, actions_for, target_ahead
+from gym_uav_formation.baselines.common import PrimitiveMapper, target_ahead
 from gym_uav_formation.baselines.fields import clip_norm, neighbour_repulsion
 from gym_uav_formation.baselines.slot_planner import SlotPlannerController
 from gym_uav_formation.planning import heading_rotation
@@ -126,16 +126,13 @@ class SensorPlannerController(SlotPlannerController):
         return SensorMapper(self.env, neighbour_margin=self.neighbour_margin, primitives=self.primitives,
                             check_horizon=self.check_horizon, coast=True, **self.sensor_kwargs)
 
-    def act(self, observations: dict) -> ActionDict:
-        if self.env is None:
-            raise RuntimeError("call reset(env_info) before act()")
+    def _prepare(self, observations: dict) -> None:
+        super()._prepare(observations)
         env = self.env
         voxels = np.zeros((env.num_uavs,) + env.sensor_config.image_shape, dtype=np.float32)
         for agent, obs in observations.items():
             voxels[env.agent_index[agent]] = obs["voxels"]
         self.mapper.voxels = voxels
-        index, refine = self.mapper(*self.command())
-        return actions_for(list(observations), env, index, refine)
 
 
 class LocalPlannerController(SensorPlannerController):
