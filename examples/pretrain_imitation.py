@@ -75,7 +75,7 @@ class Config:
     torch_threads: int = 2
     lambda_s: float = 0.1  # the same reward as examples/train_mappo.py (the paper's weight on the scaled snap), for the value targets
     init: str = ""  # start from this checkpoint instead of a fresh policy
-    data: str = ""  # start from the samples of this file (an earlier run's <out>/dataset.npz): DAgger aggregates across runs
+    data: str = ""  # start from the samples of this file (an earlier run's <out>/dataset.npz), or of a comma list of them: DAgger aggregates across runs
     voxel_preset: str = "paper"  # voxel front end of a fresh policy (policies.features.VOXEL_PRESETS), as train_mappo.py
     student_shield: bool = False  # fly the student behind its collision shield (as it is deployed)
     tensorboard: str = ""  # also log the cloning fits to this TensorBoard directory (SB3's logger)
@@ -136,7 +136,9 @@ def main(cfg: Config) -> Path:
         formats.append(make_output_format("tensorboard", cfg.tensorboard))
     logger = Logger(str(out), formats)
     bar = tqdm(total=max(cfg.rounds, 1) * cfg.epochs, unit="epoch", disable=not cfg.progress)
-    data, log = (Dataset.load(cfg.data) if cfg.data else Dataset()), []
+    data, log = Dataset(), []
+    for path in filter(None, (p.strip() for p in cfg.data.split(","))):
+        data.merge(Dataset.load(path))
     if cfg.data:
         print(f"{len(data)} samples from {cfg.data}", flush=True)
         if cfg.bc_loss == "soft" and not data.has_soft_labels:

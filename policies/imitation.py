@@ -92,6 +92,19 @@ class Dataset:
                     data.soft[k].append(f[k])
         return data
 
+    def merge(self, other: "Dataset") -> "Dataset":
+        """Append ``other``'s samples (their arrays are shared, not copied); the soft labels are kept
+        only when both datasets have them. Returns self."""
+        keep_soft = (self.has_soft_labels or not self.actions) and other.has_soft_labels
+        for k in OBS_KEYS:
+            self.obs[k].extend(other.obs[k])
+        self.state.extend(other.state)
+        self.actions.extend(other.actions)
+        self.returns.extend(other.returns)
+        for k in SOFT_KEYS:
+            self.soft[k] = self.soft[k] + other.soft[k] if keep_soft else []
+        return self
+
     def arrays(self) -> dict[str, np.ndarray]:
         """Every sample as one array per key. The episode chunks are merged in place, so a second call
         (a round's fit after its save) copies nothing; the arrays are the dataset's own, not copies."""

@@ -95,3 +95,19 @@ def test_soft_labels_need_an_expert_that_has_them_and_a_dataset_that_has_them():
     with pytest.raises(ValueError, match="soft labels"):
         behaviour_clone(policy, hard, epochs=1, loss="soft")
     venv.close()
+
+
+def test_merged_datasets_keep_soft_labels_only_when_both_have_them():
+    soft_a = collect(ENV, LocalPlannerController, seeds=[0], soft_labels=True)
+    soft_b = collect(ENV, LocalPlannerController, seeds=[1], soft_labels=True)
+    hard = collect(ENV, LocalPlannerController, seeds=[1])
+    n_a, n_b = len(soft_a), len(soft_b)
+    both = Dataset().merge(soft_a).merge(soft_b)
+    assert len(both) == n_a + n_b and both.has_soft_labels
+    arrays = both.arrays()
+    assert arrays["cost_all"].shape == (n_a + n_b, 15)
+    assert np.array_equal(arrays["actions"][n_a:], soft_b.arrays()["actions"])
+    mixed = Dataset().merge(collect(ENV, LocalPlannerController, seeds=[0], soft_labels=True)).merge(hard)
+    assert len(mixed) == n_a + len(hard) and not mixed.has_soft_labels and "cost_all" not in mixed.arrays()
+    # the hard labels of a soft collection are the expert's own actions
+    assert np.array_equal(hard.arrays()["actions"], soft_b.arrays()["actions"])
