@@ -13,7 +13,7 @@ policies/pretrained/campaign/README.md).
 (IAPF without its obstacle field), ``--expert sensor-planner`` (the same, avoiding obstacles
 from each UAV's own voxel map) and ``--expert local-planner`` (the sensor planner keeping the
 formation from observed quantities only) are the campaign's teachers. After each round the policy is
-re-fitted on everything collected so far (``--bc-loss nll``, ``ce-mse`` or ``soft``); ``--data`` starts from
+re-fitted on everything collected so far (``--bc-loss nll``, ``ce-mse``, ``soft`` or ``safe-ce-mse``); ``--data`` starts from
 an earlier run's samples, and ``--rounds 0 --data`` only refits them. The experts read the env
 (IAPF, VRB and the slot planner also its obstacle map); the student only gets its own observation
 (voxels, graph, self state).
@@ -43,7 +43,7 @@ from gym_uav_formation.baselines import (IAPFController, LocalPlannerController,
                                          SlotPlannerController, VRBController)
 from gym_uav_formation.rewards import RewardConfig
 from policies.controllers import PolicyController
-from policies.imitation import LOSSES, Dataset, behaviour_clone, collect
+from policies.imitation import LOSSES, SOFT_LOSSES, Dataset, behaviour_clone, collect
 from policies.mappo import MAPPO
 from policies.vec_env import make_formation_vec_env
 
@@ -67,9 +67,11 @@ class Config:
     epochs: int = 4  # behaviour-cloning epochs after each round
     batch_size: int = 256
     learning_rate: float = 3e-4
-    bc_loss: str = "nll"  # or "ce-mse": the primitive's cross-entropy + refine_weight x the refinement mean's squared error; or "soft": every primitive's expert cost and refinement as labels (policies.imitation.behaviour_clone)
-    refine_weight: float = 10.0  # of "ce-mse" and "soft" (policies.imitation.behaviour_clone)
+    bc_loss: str = "nll"  # or "ce-mse": the primitive's cross-entropy + refine_weight x the refinement mean's squared error; "soft" and "safe-ce-mse" use every primitive's expert cost (policies.imitation.behaviour_clone)
+    refine_weight: float = 10.0  # of "ce-mse", "soft" and "safe-ce-mse" (policies.imitation.behaviour_clone)
     soft_temperature: float = 1e-3  # of "soft": the primitive target is softmax(-(cost - min cost) / T) over the allowed primitives [cost units, m^2]
+    unsafe_weight: float = 5.0  # of "safe-ce-mse": weight of the student's probability on the primitives the expert scores unsafe
+    unsafe_gap: float = 1.0  # of "safe-ce-mse": unsafe = expert cost more than this above the best allowed primitive's
     seed: int = 1000  # episode seeds start here (evaluation uses 0-9)
     out: str = "runs/bc"
     torch_threads: int = 2
@@ -94,8 +96,8 @@ def parse() -> Config:
         ap.error(f"--expert must be one of {sorted(EXPERTS)}")
     if cfg.bc_loss not in LOSSES:
         ap.error(f"--bc-loss must be one of {LOSSES}, got {cfg.bc_loss!r}")
-    if cfg.bc_loss == "soft" and not hasattr(EXPERTS[cfg.expert], "primitive_labels"):
-        ap.error(f"--bc-loss soft needs an expert with per-primitive labels, which {cfg.expert} has not")
+    if cfg.bc_loss in SOFT_LOSSES and not hasattr(EXPERTS[cfg.expert], "primitive_labels"):
+        ap.error(f"--bc-loss {cfg.bc_loss} needs an expert with per-primitive labels, which {cfg.expert} has not")
     if cfg.bc_loss == "soft" and not cfg.soft_temperature > 0:
         ap.error("--soft-temperature must be > 0")
     if cfg.rounds < 0 or (cfg.rounds == 0 and not cfg.data):
@@ -141,8 +143,8 @@ def main(cfg: Config) -> Path:
         data.merge(Dataset.load(path))
     if cfg.data:
         print(f"{len(data)} samples from {cfg.data}", flush=True)
-        if cfg.bc_loss == "soft" and not data.has_soft_labels:
-            raise SystemExit(f"--bc-loss soft: {cfg.data} has no soft labels (it was collected with another loss)")
+        if cfg.bc_loss in SOFT_LOSSES and not data.has_soft_labels:
+            raise SystemExit(f"--bc-loss {cfg.bc_loss}: {cfg.data} has no soft labels (it was collected with another loss)")
     t0 = time.time()
     first_student_round = 0 if cfg.init else 1
     gains = dict(repulsion=cfg.expert_repulsion) if cfg.expert == "iapf" else {}
@@ -161,7 +163,7 @@ def main(cfg: Config) -> Path:
         for j, name in enumerate(names):  # episode i of the round flies scenario i mod len(names)
             collect(env_kwargs(cfg, name), expert, list(seeds)[j::len(names)], student=student, beta=beta,
                     rng_seed=cfg.seed + rnd + 1000 * j, dataset=data, progress=progress,
-                    soft_labels=cfg.bc_loss == "soft")
+                    soft_labels=cfg.bc_loss in SOFT_LOSSES)
         print(f"round {rnd}: {len(data)} samples after {time.time() - t0:.0f} s; fitting", flush=True)
         hist = fit(model, data, cfg, rnd, epoch_logger(logger, bar, rnd, cfg.epochs, len(data)))
         log.append({"round": rnd, "beta": beta, "samples": len(data), "epochs": hist, "elapsed_s": time.time() - t0})
@@ -197,7 +199,8 @@ def fit(model: MAPPO, data: Dataset, cfg: Config, rnd: int, log_epoch) -> list[d
     """Behaviour cloning of ``model``'s policy on every sample so far (the config's loss and schedule)."""
     return behaviour_clone(model.policy, data, epochs=cfg.epochs, batch_size=cfg.batch_size,
                            learning_rate=cfg.learning_rate, seed=cfg.seed + rnd, loss=cfg.bc_loss,
-                           refine_weight=cfg.refine_weight, soft_temperature=cfg.soft_temperature, log=log_epoch)
+                           refine_weight=cfg.refine_weight, soft_temperature=cfg.soft_temperature,
+                           unsafe_weight=cfg.unsafe_weight, unsafe_gap=cfg.unsafe_gap, log=log_epoch)
 
 
 def write_curve(log: list[dict], out: Path) -> None:

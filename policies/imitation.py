@@ -201,7 +201,9 @@ def collect(env_kwargs: dict, expert_factory: Callable[[], Any], seeds: Sequence
     return data
 
 
-LOSSES = ("nll", "ce-mse", "soft")
+LOSSES = ("nll", "ce-mse", "soft", "safe-ce-mse")
+SOFT_LOSSES = ("soft", "safe-ce-mse")
+"""The losses that need the soft labels of :data:`SOFT_KEYS`."""
 
 
 def _soft_targets(arrays: dict[str, np.ndarray], idx: np.ndarray,
@@ -226,6 +228,7 @@ def _batch(arrays: dict[str, np.ndarray], idx: np.ndarray) -> dict[str, torch.Te
 def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: int = 5, batch_size: int = 256,
                     learning_rate: float = 3e-4, value_coef: float = 0.5, fit_value: bool = True, seed: int = 0,
                     loss: str = "nll", refine_weight: float = 10.0, soft_temperature: float = 1e-3,
+                    unsafe_weight: float = 5.0, unsafe_gap: float = 1.0,
                     log: Optional[Callable[[int, dict], None]] = None) -> list[dict]:
     """Fit ``policy`` (a :class:`~policies.policy.GraphMAPPOPolicy`) to the expert actions in ``data``.
 
@@ -247,6 +250,15 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
     picks another of them then flies that primitive with a refinement nobody taught it. The metrics
     then compare with the best *allowed* primitive and its refinement.
 
+    ``loss="safe-ce-mse"`` also needs the soft labels and trains the masked distribution: the
+    cross-entropy and refinement error of ``"ce-mse"`` on the best *allowed* primitive, plus
+    ``unsafe_weight`` times the probability the student puts on allowed primitives that the expert
+    scores as unsafe (cost more than ``unsafe_gap`` above the best allowed one: its clearance term
+    dominates). Why: every student picked such a primitive in about 2 % of its decisions, also on
+    its own training samples after more epochs of ``"ce-mse"`` or ``"soft"``; the cross-entropy of
+    the ambiguous, safe majority of samples outweighs these few. With ``unsafe_weight=5`` one epoch
+    halved that rate on those samples (``policies/pretrained/campaign/README.md``).
+
     With ``fit_value``, each loss adds ``value_coef`` times the MSE of the value head on
     ValueNorm-normalized returns. Returns per-epoch means of the losses and the primitive accuracy
     of the deterministic action.
@@ -257,11 +269,13 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
     n = len(arrays["actions"])
     if n == 0:
         raise ValueError("the dataset is empty")
-    soft = loss == "soft"
-    if soft and not all(k in arrays for k in SOFT_KEYS):
-        raise ValueError(f"loss='soft' needs the soft labels {SOFT_KEYS} (collect(..., soft_labels=True))")
+    soft, safe = loss == "soft", loss == "safe-ce-mse"
+    if loss in SOFT_LOSSES and not all(k in arrays for k in SOFT_KEYS):
+        raise ValueError(f"loss={loss!r} needs the soft labels {SOFT_KEYS} (collect(..., soft_labels=True))")
     if soft and not (np.isfinite(soft_temperature) and soft_temperature > 0):
         raise ValueError(f"soft_temperature must be > 0, got {soft_temperature!r}")
+    if safe and not (np.isfinite(unsafe_weight) and unsafe_weight >= 0 and np.isfinite(unsafe_gap) and unsafe_gap > 0):
+        raise ValueError(f"unsafe_weight must be >= 0 and unsafe_gap > 0, got {unsafe_weight!r} and {unsafe_gap!r}")
     gen = np.random.default_rng(seed)
     optim = torch.optim.Adam(policy.parameters(), lr=learning_rate)
     returns = torch.as_tensor(arrays["returns"])
@@ -272,13 +286,14 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
     for epoch in range(epochs):
         order = gen.permutation(n)
         sums = {"nll": 0.0, "primitive_ce": 0.0, "refine_mse": 0.0, "value_loss": 0.0, "primitive_accuracy": 0.0,
-                **({"soft_ce": 0.0, "refine_mse_all": 0.0} if soft else {})}
+                **({"soft_ce": 0.0, "refine_mse_all": 0.0} if soft else {}),
+                **({"unsafe_mass": 0.0} if safe else {})}
         for start in range(0, n, batch_size):
             idx = order[start:start + batch_size]
             obs = _batch(arrays, idx)
             features = policy.extract_features(obs)
             latent_pi, latent_vf = policy.mlp_extractor(features)
-            if soft:
+            if soft or safe:
                 target, allowed, refine_all = _soft_targets(arrays, idx, soft_temperature)
                 dist = policy._get_action_dist_from_latent(latent_pi, allowed)
                 best = target.argmax(dim=1)
@@ -296,13 +311,20 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
                 total = soft_ce + refine_weight * mse_all
                 sums["soft_ce"] += float(soft_ce.detach()) * len(idx)
                 sums["refine_mse_all"] += float(mse_all.detach()) * len(idx)
+            elif safe:
+                cost = torch.as_tensor(arrays["cost_all"][idx], dtype=torch.float32)
+                best_cost = cost.gather(1, best[:, None])
+                unsafe = (cost - best_cost > unsafe_gap) & (allowed > 0)
+                mass = (dist.distribution.probs * unsafe.float()).sum(dim=1).mean()
+                total = ce + refine_weight * mse + unsafe_weight * mass
+                sums["unsafe_mass"] += float(mass.detach()) * len(idx)
             else:
                 total = nll if loss == "nll" else ce + refine_weight * mse
             if fit_value:
-                target = returns[idx]
+                value_target = returns[idx]
                 if policy.use_value_norm:
-                    target = policy.value_normalizer.normalize(target)
-                value_loss = torch.nn.functional.mse_loss(policy.value_net(latent_vf).flatten(), target)
+                    value_target = policy.value_normalizer.normalize(value_target)
+                value_loss = torch.nn.functional.mse_loss(policy.value_net(latent_vf).flatten(), value_target)
                 total = total + value_coef * value_loss
                 sums["value_loss"] += float(value_loss.detach()) * len(idx)
             optim.zero_grad()

@@ -111,3 +111,31 @@ def test_merged_datasets_keep_soft_labels_only_when_both_have_them():
     assert len(mixed) == n_a + len(hard) and not mixed.has_soft_labels and "cost_all" not in mixed.arrays()
     # the hard labels of a soft collection are the expert's own actions
     assert np.array_equal(hard.arrays()["actions"], soft_b.arrays()["actions"])
+
+
+def test_safe_ce_mse_reports_the_unsafe_mass_it_penalises_and_lowers_it():
+    data = collect({**ENV, "max_steps": 12}, LocalPlannerController, seeds=[0, 1], soft_labels=True)
+    arrays = data.arrays()
+    cost, allowed = arrays["cost_all"].astype(np.float64), arrays["primitive_mask"] > 0
+    allowed |= ~allowed.any(axis=1, keepdims=True)
+    best = np.where(allowed, cost, np.inf).min(axis=1, keepdims=True)
+    unsafe = (cost - best > 1.0) & allowed
+    assert unsafe.any()  # paper-high: the expert rules some allowed primitives out
+    torch.manual_seed(0)
+    venv = make_formation_vec_env(1, seed=0, **ENV)
+    policy = MAPPO(venv, seed=0, device="cpu", n_steps=8, batch_size=8).policy
+    n = len(data)
+    with torch.no_grad():  # a direct computation of the student's probability on those primitives
+        obs = {k: torch.as_tensor(arrays[k], dtype=torch.float32) for k in ("self", "voxels", "nodes", "edges", "mask", "state")}
+        obs["voxels"] = obs["voxels"] / 255.0
+        latent = policy.mlp_extractor.forward_actor(policy.extract_features(obs))
+        probs = policy._get_action_dist_from_latent(latent, torch.as_tensor(allowed).float()).distribution.probs.numpy()
+    direct = float((probs * unsafe).sum(axis=1).mean())
+    before = behaviour_clone(policy, arrays, epochs=1, batch_size=n, learning_rate=0.0, loss="safe-ce-mse")[0]
+    assert before["unsafe_mass"] == pytest.approx(direct, rel=1e-4)
+    hist = behaviour_clone(policy, arrays, epochs=20, batch_size=16, learning_rate=3e-3, loss="safe-ce-mse")
+    assert hist[-1]["unsafe_mass"] < 0.5 * before["unsafe_mass"], (before, hist[-1])
+    assert hist[-1]["primitive_ce"] < before["primitive_ce"] - 0.3
+    with pytest.raises(ValueError, match="unsafe_weight"):
+        behaviour_clone(policy, arrays, epochs=1, loss="safe-ce-mse", unsafe_weight=-1.0)
+    venv.close()
