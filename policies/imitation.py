@@ -12,6 +12,9 @@ observation (voxels, graph, self state), so what it learns is the mapping from s
 - :func:`behaviour_clone` maximises ``log pi(a_expert | o)`` of the hybrid distribution (both the
   primitive and its refinement) and, optionally, fits the centralized value head to the
   discounted returns through ValueNorm, so PPO fine-tuning starts from a sensible critic.
+- With ``collect(..., soft_labels=True)`` every sample also carries the expert's best refinement
+  and cost for *every* primitive and the observation's primitive mask (:data:`SOFT_KEYS`), which
+  the losses ``"soft"`` and ``"safe-ce-mse"`` of :func:`behaviour_clone` use.
 
 Voxels are stored as uint8 (1/255 steps) to keep a few hundred thousand samples in memory.
 """
@@ -140,7 +143,7 @@ def collect(env_kwargs: dict, expert_factory: Callable[[], Any], seeds: Sequence
         gamma: discount of the stored returns.
         soft_labels: also store every primitive's best refinement and cost (the expert's
             ``primitive_labels``, whose least-cost primitive is its action) and the observation's
-            ``primitive_mask``, for ``behaviour_clone(loss="soft")``. Needs an env with the mask entry.
+            ``primitive_mask``, for the losses of :data:`SOFT_LOSSES`. Needs an env with the mask entry.
     """
     data = dataset if dataset is not None else Dataset()
     rng = np.random.default_rng(rng_seed)
