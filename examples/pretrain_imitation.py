@@ -100,6 +100,8 @@ def parse() -> Config:
         ap.error(f"--bc-loss {cfg.bc_loss} needs an expert with per-primitive labels, which {cfg.expert} has not")
     if cfg.bc_loss == "soft" and not cfg.soft_temperature > 0:
         ap.error("--soft-temperature must be > 0")
+    if cfg.bc_loss == "safe-ce-mse" and not (cfg.unsafe_weight >= 0 and cfg.unsafe_gap > 0):
+        ap.error("--unsafe-weight must be >= 0 and --unsafe-gap > 0")
     if cfg.rounds < 0 or (cfg.rounds == 0 and not cfg.data):
         ap.error("--rounds must be >= 1, or 0 with --data (a fit on saved samples)")
     if cfg.expert != "iapf" and cfg.expert_repulsion != Config.expert_repulsion:

@@ -39,7 +39,7 @@ from stable_baselines3.common.distributions import Distribution
 from torch import nn
 from torch.distributions import Categorical, Normal
 
-__all__ = ["HybridActionDistribution", "MASKED_LOGIT", "apply_primitive_mask"]
+__all__ = ["HybridActionDistribution", "MASKED_LOGIT", "allowed_primitives", "apply_primitive_mask"]
 
 MASKED_LOGIT = -1e8
 """Logit of a masked primitive: ``exp`` underflows to 0 in float32, and ``0 * MASKED_LOGIT`` is 0 in the entropy."""
@@ -52,9 +52,13 @@ def apply_primitive_mask(logits: torch.Tensor, primitive_mask: Optional[torch.Te
     """
     if primitive_mask is None:
         return logits
-    allowed = primitive_mask.to(logits.device).float() > 0.5
-    allowed = allowed | ~allowed.any(dim=-1, keepdim=True)
-    return logits.masked_fill(~allowed, MASKED_LOGIT)
+    return logits.masked_fill(~allowed_primitives(primitive_mask.to(logits.device)), MASKED_LOGIT)
+
+
+def allowed_primitives(primitive_mask: torch.Tensor) -> torch.Tensor:
+    """``(B, K)`` bool: the primitives a mask allows (``> 0.5``); a row that allows nothing allows all."""
+    allowed = primitive_mask.float() > 0.5
+    return allowed | ~allowed.any(dim=-1, keepdim=True)
 
 SelfHybrid = TypeVar("SelfHybrid", bound="HybridActionDistribution")
 

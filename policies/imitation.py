@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from gym_uav_formation.envs import FormationTrackingEnv
+from policies.distribution import allowed_primitives
 
 OBS_KEYS = ("self", "voxels", "nodes", "edges", "mask")
 SOFT_KEYS = ("primitive_mask", "refine_all", "cost_all")
@@ -149,13 +150,11 @@ def collect(env_kwargs: dict, expert_factory: Callable[[], Any], seeds: Sequence
     rng = np.random.default_rng(rng_seed)
     env = FormationTrackingEnv(**env_kwargs)
     expert = expert_factory()
-    if soft_labels and not hasattr(expert, "primitive_labels"):
-        env.close()
-        raise TypeError(f"soft labels need an expert with primitive_labels(); {type(expert).__name__} has none")
-    if soft_labels and not env.use_primitive_mask:
-        env.close()
-        raise ValueError("soft labels need the env's primitive_mask observation entry")
     try:
+        if soft_labels and not hasattr(expert, "primitive_labels"):
+            raise TypeError(f"soft labels need an expert with primitive_labels(); {type(expert).__name__} has none")
+        if soft_labels and not env.use_primitive_mask:
+            raise ValueError("soft labels need the env's primitive_mask observation entry")
         for seed in seeds:
             obs, _ = env.reset(seed=int(seed))
             info = {"env": env, "num_uavs": env.num_uavs, "agents": list(env.agents), "seed": int(seed),
@@ -210,16 +209,16 @@ SOFT_LOSSES = ("soft", "safe-ce-mse")
 
 
 def _soft_targets(arrays: dict[str, np.ndarray], idx: np.ndarray,
-                  temperature: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Soft primitive targets (B, K), the allowed primitives as 0/1 (B, K) and the expert's refinements (B, K, 9).
+                  temperature: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Soft primitive targets (B, K), the allowed primitives as 0/1 (B, K), the expert's refinements
+    (B, K, 9) and its costs (B, K), +inf where not allowed.
 
-    A row whose mask allows nothing allows everything (as :func:`policies.distribution.apply_primitive_mask`).
+    A row whose mask allows nothing allows everything (:func:`policies.distribution.allowed_primitives`).
     """
-    allowed = torch.as_tensor(arrays["primitive_mask"][idx]) > 0
-    allowed = allowed | ~allowed.any(dim=1, keepdim=True)
+    allowed = allowed_primitives(torch.as_tensor(arrays["primitive_mask"][idx]))
     cost = torch.as_tensor(arrays["cost_all"][idx], dtype=torch.float32).masked_fill(~allowed, float("inf"))
     target = torch.softmax(-(cost - cost.min(dim=1, keepdim=True).values) / temperature, dim=1)
-    return target, allowed.float(), torch.as_tensor(arrays["refine_all"][idx], dtype=torch.float32)
+    return target, allowed.float(), torch.as_tensor(arrays["refine_all"][idx], dtype=torch.float32), cost
 
 
 def _batch(arrays: dict[str, np.ndarray], idx: np.ndarray) -> dict[str, torch.Tensor]:
@@ -297,7 +296,7 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
             features = policy.extract_features(obs)
             latent_pi, latent_vf = policy.mlp_extractor(features)
             if soft or safe:
-                target, allowed, refine_all = _soft_targets(arrays, idx, soft_temperature)
+                target, allowed, refine_all, cost = _soft_targets(arrays, idx, soft_temperature)
                 dist = policy._get_action_dist_from_latent(latent_pi, allowed)
                 best = target.argmax(dim=1)
                 actions = torch.cat([best[:, None].float(), refine_all[torch.arange(len(idx)), best]], dim=1)
@@ -315,9 +314,8 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
                 sums["soft_ce"] += float(soft_ce.detach()) * len(idx)
                 sums["refine_mse_all"] += float(mse_all.detach()) * len(idx)
             elif safe:
-                cost = torch.as_tensor(arrays["cost_all"][idx], dtype=torch.float32)
-                best_cost = cost.gather(1, best[:, None])
-                unsafe = (cost - best_cost > unsafe_gap) & (allowed > 0)
+                unsafe = cost - cost.gather(1, best[:, None]) > unsafe_gap  # +inf (not allowed) is masked anyway
+                unsafe &= allowed > 0
                 mass = (dist.distribution.probs * unsafe.float()).sum(dim=1).mean()
                 total = ce + refine_weight * mse + unsafe_weight * mass
                 sums["unsafe_mass"] += float(mass.detach()) * len(idx)

@@ -46,10 +46,11 @@ def test_soft_targets_keep_only_allowed_primitives():
     cost = np.array([[0.0, 1e-3, 5e-3, 0.0], [0.2, 0.1, 0.3, 0.4]], np.float32)
     mask = np.array([[0, 1, 1, 1], [0, 0, 0, 0]], np.int8)  # row 1 allows nothing: then everything
     arrays = {"cost_all": cost, "primitive_mask": mask, "refine_all": np.zeros((2, 4, 9), np.float32)}
-    target, allowed, _ = _soft_targets(arrays, np.arange(2), temperature=1e-3)
+    target, allowed, _, masked_cost = _soft_targets(arrays, np.arange(2), temperature=1e-3)
     assert torch.equal(allowed, torch.tensor([[0, 1, 1, 1], [1, 1, 1, 1]], dtype=torch.float32))
     e = np.exp(-np.array([1e-3, 5e-3, 0.0]) / 1e-3)  # row 0 relative to its allowed minimum (0 at k = 3)
     assert np.allclose(target[0].numpy(), [0.0, *(e / e.sum())], atol=1e-6)
+    assert np.isinf(masked_cost[0, 0]) and np.allclose(masked_cost[0, 1:].numpy(), cost[0, 1:])
     e = np.exp(-(cost[1] - 0.1) / 1e-3)
     assert np.allclose(target[1].numpy(), e / e.sum(), atol=1e-6) and int(target[1].argmax()) == 1
 
