@@ -61,6 +61,7 @@ class Config:
     expert_obstacle_margin: float = 0.4  # clearances [m] the expert's primitive choice keeps (larger = more cautious)
     expert_neighbour_margin: float = 0.5
     expert_repulsion: float = 1.5  # IAPF's obstacle repulsion gain [m^3/s] (IAPFController.repulsion; the baseline's default 1.5)
+    expert_scale_gain: float = 0.0  # local-planner's size term [1/s] (LocalPlannerController.scale_gain; 0: the size is free)
     episodes: int = 12  # per round
     rounds: int = 3  # round 0 = expert only, then DAgger rounds; 0 with --data: one fit on those samples, no flights
     beta: float = 0.5  # expert probability in round 1, halved every later round
@@ -106,6 +107,10 @@ def parse() -> Config:
         ap.error("--rounds must be >= 1, or 0 with --data (a fit on saved samples)")
     if cfg.expert != "iapf" and cfg.expert_repulsion != Config.expert_repulsion:
         ap.error("--expert-repulsion is a gain of the iapf expert")
+    if cfg.expert != "local-planner" and cfg.expert_scale_gain != Config.expert_scale_gain:
+        ap.error("--expert-scale-gain is a gain of the local-planner expert")
+    if not (np.isfinite(cfg.expert_scale_gain) and cfg.expert_scale_gain >= 0):
+        ap.error("--expert-scale-gain must be finite and >= 0")
     from gym_uav_formation.envs import SCENARIOS
 
     unknown = [s for s in scenarios(cfg) if s not in SCENARIOS]
@@ -149,7 +154,8 @@ def main(cfg: Config) -> Path:
             raise SystemExit(f"--bc-loss {cfg.bc_loss}: {cfg.data} has no soft labels (it was collected with another loss)")
     t0 = time.time()
     first_student_round = 0 if cfg.init else 1
-    gains = dict(repulsion=cfg.expert_repulsion) if cfg.expert == "iapf" else {}
+    gains = {"iapf": dict(repulsion=cfg.expert_repulsion),
+             "local-planner": dict(scale_gain=cfg.expert_scale_gain)}.get(cfg.expert, {})
     expert = functools.partial(EXPERTS[cfg.expert], obstacle_margin=cfg.expert_obstacle_margin,
                                neighbour_margin=cfg.expert_neighbour_margin, **gains)
     names = scenarios(cfg)

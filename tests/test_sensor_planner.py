@@ -144,12 +144,14 @@ def test_sensor_planner_rejects_bad_settings():
     env.close()
 
 
-def test_local_planner_needs_no_slot_identity(monkeypatch):
-    """Rotating the formation template leaves the local planner's goals as they are (the Laplacian error is
-    rotation invariant) and moves the slot planner's; its gradient is the observation's ``self[9:12]``."""
+@pytest.mark.parametrize("scale_gain", [0.0, 0.5])
+def test_local_planner_needs_no_slot_identity(monkeypatch, scale_gain):
+    """Rotating the formation template leaves the local planner's goals as they are (the Laplacian error and
+    the template's RMS radius are rotation invariant) and moves the slot planner's; its gradient is the
+    observation's ``self[9:12]``."""
     env = _env(obstacle_density="high")
     obs, _ = env.reset(seed=2)
-    ours, theirs = LocalPlannerController(), SlotPlannerController()
+    ours, theirs = LocalPlannerController(scale_gain=scale_gain), SlotPlannerController()
     for c in (ours, theirs):
         c.reset(_info(env, 2))
     for _ in range(3):

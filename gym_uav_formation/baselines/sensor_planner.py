@@ -135,6 +135,28 @@ class SensorPlannerController(SlotPlannerController):
         self.mapper.voxels = voxels
 
 
+def scale_velocity(pos: np.ndarray, live: np.ndarray, template: np.ndarray, gain: float) -> np.ndarray:
+    """(N, 3) radial velocity [m/s] that scales the live swarm about its centroid toward the template's size.
+
+    ``gain * (R_template / R - 1) * (p_i - centroid)`` for live UAVs (zero for the others), with
+    ``R`` the RMS distance of the live UAVs from their centroid and ``R_template`` that of the live
+    UAVs' template slots from theirs. It is a pure scaling: it moves no centroid and changes no
+    shape, so it leaves the Laplacian formation error and the centroid term alone. Zero with fewer
+    than two live UAVs, or while they coincide.
+    """
+    out = np.zeros_like(pos, dtype=np.float64)
+    if live.sum() < 2:
+        return out
+    rel = pos[live] - pos[live].mean(axis=0)
+    tmpl = template[live] - template[live].mean(axis=0)
+    radius = np.sqrt(np.mean(np.sum(rel * rel, axis=1)))
+    if radius < 1e-6:
+        return out
+    r_template = np.sqrt(np.mean(np.sum(tmpl * tmpl, axis=1)))
+    out[live] = gain * (r_template / radius - 1.0) * rel
+    return out
+
+
 class LocalPlannerController(SensorPlannerController):
     """The sensor planner with a formation goal made only of what each UAV observes: no slot identity.
 
@@ -147,18 +169,28 @@ class LocalPlannerController(SensorPlannerController):
     any rotation of the formation is as good as another, and the repulsion keeps the spacing from
     collapsing. Obstacles come from the UAV's own voxel map, as in :class:`SensorPlannerController`.
 
+    Nothing in those terms holds the formation's size: the swarm's spacing drifts (the nearest UAV
+    2.7-3.3 m away on the test seeds, against the template's 2 m) and a student's drifts further.
+    ``scale_gain`` adds :func:`scale_velocity`, a radial velocity about the live centroid that brings
+    the swarm's RMS radius back to the template's. The template's size is a constant of the task and
+    the radius is computable from ``nodes`` (every live UAV's relative position), so this term, too,
+    needs no slot identity.
+
     Args:
         shape_gain: gain on the formation-error gradient [m^2/s] (the gradient is in 1/m).
+        scale_gain: gain of the size term [1/s]; 0 (the default, and every teacher before the ninth
+            session) leaves the size free.
         **kwargs: the keywords of :class:`SensorPlannerController`.
     """
 
     name = "local-planner"
 
-    def __init__(self, shape_gain: float = 20.0, **kwargs: Any) -> None:
+    def __init__(self, shape_gain: float = 20.0, scale_gain: float = 0.0, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        if not (np.isfinite(shape_gain) and shape_gain >= 0):
-            raise ValueError(f"shape_gain must be finite and >= 0, got {shape_gain!r}")
-        self.shape_gain = float(shape_gain)
+        for name, v in (("shape_gain", shape_gain), ("scale_gain", scale_gain)):
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
+        self.shape_gain, self.scale_gain = float(shape_gain), float(scale_gain)
 
     def command(self) -> tuple[np.ndarray, np.ndarray]:
         """World-frame goal positions and velocities (N, 3) one decision ahead."""
@@ -168,6 +200,8 @@ class LocalPlannerController(SensorPlannerController):
         grad = env.formation_gradient()
         centroid = s.pos[live].mean(axis=0) if live.any() else target
         vel = est_v + self.attraction * (target - centroid - est_v * dt) - self.shape_gain * grad
+        if self.scale_gain > 0:
+            vel = vel + scale_velocity(s.pos, live, env.schedule.template_at(env.time), self.scale_gain)
         vel = vel + neighbour_repulsion(s.pos, live, self.safe_distance, self.neighbour_gain)
         vel = clip_norm(vel, self.max_speed)
         return s.pos + vel * dt, vel
