@@ -43,7 +43,7 @@ from gym_uav_formation.baselines import (IAPFController, LocalPlannerController,
                                          SlotPlannerController, VRBController)
 from gym_uav_formation.rewards import RewardConfig
 from policies.controllers import PolicyController
-from policies.imitation import LOSSES, SOFT_LOSSES, Dataset, behaviour_clone, collect
+from policies.imitation import LOSSES, LR_SCHEDULES, SOFT_LOSSES, Dataset, behaviour_clone, collect
 from policies.mappo import MAPPO
 from policies.vec_env import make_formation_vec_env
 
@@ -68,6 +68,7 @@ class Config:
     epochs: int = 4  # behaviour-cloning epochs after each round
     batch_size: int = 256
     learning_rate: float = 3e-4
+    lr_schedule: str = "constant"  # or "cosine": each round's fit anneals the learning rate to 0 (policies.imitation.behaviour_clone)
     bc_loss: str = "nll"  # or "ce-mse": the primitive's cross-entropy + refine_weight x the refinement mean's squared error; "soft" and "safe-ce-mse" use every primitive's expert cost (policies.imitation.behaviour_clone)
     refine_weight: float = 10.0  # of "ce-mse", "soft" and "safe-ce-mse" (policies.imitation.behaviour_clone)
     soft_temperature: float = 1e-3  # of "soft": the primitive target is softmax(-(cost - min cost) / T) over the allowed primitives [cost units, m^2]
@@ -99,6 +100,8 @@ def parse() -> Config:
         ap.error(f"--bc-loss must be one of {LOSSES}, got {cfg.bc_loss!r}")
     if cfg.bc_loss in SOFT_LOSSES and not hasattr(EXPERTS[cfg.expert], "primitive_labels"):
         ap.error(f"--bc-loss {cfg.bc_loss} needs an expert with per-primitive labels, which {cfg.expert} has not")
+    if cfg.lr_schedule not in LR_SCHEDULES:
+        ap.error(f"--lr-schedule must be one of {LR_SCHEDULES}, got {cfg.lr_schedule!r}")
     if cfg.bc_loss == "soft" and not cfg.soft_temperature > 0:
         ap.error("--soft-temperature must be > 0")
     if cfg.bc_loss == "safe-ce-mse" and not (cfg.unsafe_weight >= 0 and cfg.unsafe_gap > 0):
@@ -208,7 +211,8 @@ def fit(model: MAPPO, data: Dataset, cfg: Config, rnd: int, log_epoch) -> list[d
     return behaviour_clone(model.policy, data, epochs=cfg.epochs, batch_size=cfg.batch_size,
                            learning_rate=cfg.learning_rate, seed=cfg.seed + rnd, loss=cfg.bc_loss,
                            refine_weight=cfg.refine_weight, soft_temperature=cfg.soft_temperature,
-                           unsafe_weight=cfg.unsafe_weight, unsafe_gap=cfg.unsafe_gap, log=log_epoch)
+                           unsafe_weight=cfg.unsafe_weight, unsafe_gap=cfg.unsafe_gap, lr_schedule=cfg.lr_schedule,
+                           log=log_epoch)
 
 
 def write_curve(log: list[dict], out: Path) -> None:

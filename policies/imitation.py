@@ -205,6 +205,7 @@ def collect(env_kwargs: dict, expert_factory: Callable[[], Any], seeds: Sequence
 
 LOSSES = ("nll", "ce-mse", "soft", "safe-ce-mse")
 SOFT_LOSSES = ("soft", "safe-ce-mse")
+LR_SCHEDULES = ("constant", "cosine")
 """The losses that need the soft labels of :data:`SOFT_KEYS`."""
 
 
@@ -230,7 +231,7 @@ def _batch(arrays: dict[str, np.ndarray], idx: np.ndarray) -> dict[str, torch.Te
 def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: int = 5, batch_size: int = 256,
                     learning_rate: float = 3e-4, value_coef: float = 0.5, fit_value: bool = True, seed: int = 0,
                     loss: str = "nll", refine_weight: float = 10.0, soft_temperature: float = 1e-3,
-                    unsafe_weight: float = 5.0, unsafe_gap: float = 1.0,
+                    unsafe_weight: float = 5.0, unsafe_gap: float = 1.0, lr_schedule: str = "constant",
                     log: Optional[Callable[[int, dict], None]] = None) -> list[dict]:
     """Fit ``policy`` (a :class:`~policies.policy.GraphMAPPOPolicy`) to the expert actions in ``data``.
 
@@ -263,7 +264,12 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
 
     With ``fit_value``, each loss adds ``value_coef`` times the MSE of the value head on
     ValueNorm-normalized returns. Returns per-epoch means of the losses and the primitive accuracy
-    of the deterministic action.
+    of the deterministic action, and ``lr``, the learning rate at the epoch's end.
+
+    ``lr_schedule="cosine"`` anneals the learning rate from ``learning_rate`` to 0 over the fit
+    (:class:`torch.optim.lr_scheduler.CosineAnnealingLR`, one step per batch); ``"constant"``
+    keeps it. Why: at a constant 1e-3 the checkpoints of consecutive DAgger rounds on the same
+    samples differed by 4 against 15 UAVs lost of 600 (``dg24``), the noise of where Adam stops.
     """
     if loss not in LOSSES:
         raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
@@ -276,10 +282,14 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
         raise ValueError(f"loss={loss!r} needs the soft labels {SOFT_KEYS} (collect(..., soft_labels=True))")
     if soft and not (np.isfinite(soft_temperature) and soft_temperature > 0):
         raise ValueError(f"soft_temperature must be > 0, got {soft_temperature!r}")
+    if lr_schedule not in LR_SCHEDULES:
+        raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {lr_schedule!r}")
     if safe and not (np.isfinite(unsafe_weight) and unsafe_weight >= 0 and np.isfinite(unsafe_gap) and unsafe_gap > 0):
         raise ValueError(f"unsafe_weight must be >= 0 and unsafe_gap > 0, got {unsafe_weight!r} and {unsafe_gap!r}")
     gen = np.random.default_rng(seed)
     optim = torch.optim.Adam(policy.parameters(), lr=learning_rate)
+    steps = epochs * -(-n // batch_size)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(optim, T_max=steps) if lr_schedule == "cosine" else None
     returns = torch.as_tensor(arrays["returns"])
     if fit_value and policy.use_value_norm:
         policy.value_normalizer.update(returns)
@@ -332,13 +342,15 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
             total.backward()
             torch.nn.utils.clip_grad_norm_(policy.parameters(), 10.0)
             optim.step()
+            if sched is not None:
+                sched.step()
             with torch.no_grad():
                 acc = (dist.distribution.probs.argmax(dim=1) == actions[:, 0].long()).float().mean()
             sums["nll"] += float(nll.detach()) * len(idx)
             sums["primitive_ce"] += float(ce.detach()) * len(idx)
             sums["refine_mse"] += float(mse.detach()) * len(idx)
             sums["primitive_accuracy"] += float(acc) * len(idx)
-        row = {k: v / n for k, v in sums.items()}
+        row = {**{k: v / n for k, v in sums.items()}, "lr": optim.param_groups[0]["lr"]}
         history.append(row)
         if log is not None:
             log(epoch, row)
