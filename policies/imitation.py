@@ -205,8 +205,9 @@ def collect(env_kwargs: dict, expert_factory: Callable[[], Any], seeds: Sequence
 
 LOSSES = ("nll", "ce-mse", "soft", "safe-ce-mse")
 SOFT_LOSSES = ("soft", "safe-ce-mse")
-LR_SCHEDULES = ("constant", "cosine")
 """The losses that need the soft labels of :data:`SOFT_KEYS`."""
+LR_SCHEDULES = ("constant", "cosine")
+"""The learning-rate schedules of :func:`behaviour_clone`, one per fit."""
 
 
 def _soft_targets(arrays: dict[str, np.ndarray], idx: np.ndarray,
