@@ -91,16 +91,18 @@ def test_ce_mse_cloning_fits_the_primitive_and_the_refinement_mean_and_leaves_lo
 def test_cosine_schedule_anneals_each_fit_to_zero(model):
     """lr_schedule="cosine": the rate after epoch e of E (S steps each) is lr (1 + cos(pi e / E)) / 2, 0 at the end;
     "constant" keeps it; anything else is refused before a step is taken."""
-    import copy
-
+    policy = model.policy
+    saved = {k: v.detach().clone() for k, v in policy.state_dict().items()}  # the fixture is shared: put it back
     arrays = collect(ENV, IAPFController, seeds=[0]).arrays()  # 18 samples: 3 batches of 6 per epoch
-    policy = copy.deepcopy(model.policy)
-    hist = behaviour_clone(policy, arrays, epochs=4, batch_size=6, learning_rate=2e-3, lr_schedule="cosine")
-    expected = [2e-3 * (1 + np.cos(np.pi * e / 4)) / 2 for e in (1, 2, 3, 4)]
-    np.testing.assert_allclose([h["lr"] for h in hist], expected, atol=1e-12)
-    flat = behaviour_clone(copy.deepcopy(model.policy), arrays, epochs=2, batch_size=6, learning_rate=2e-3)
-    assert [h["lr"] for h in flat] == [2e-3, 2e-3]
-    untouched = copy.deepcopy(model.policy)
-    with pytest.raises(ValueError, match="lr_schedule"):
-        behaviour_clone(untouched, arrays, lr_schedule="step")
-    assert all(torch.equal(a, b) for a, b in zip(untouched.state_dict().values(), model.policy.state_dict().values()))
+    try:
+        hist = behaviour_clone(policy, arrays, epochs=4, batch_size=6, learning_rate=2e-3, lr_schedule="cosine")
+        expected = [2e-3 * (1 + np.cos(np.pi * e / 4)) / 2 for e in (1, 2, 3, 4)]
+        np.testing.assert_allclose([h["lr"] for h in hist], expected, atol=1e-12)
+        flat = behaviour_clone(policy, arrays, epochs=2, batch_size=6, learning_rate=2e-3)
+        assert [h["lr"] for h in flat] == [2e-3, 2e-3]
+        before = {k: v.detach().clone() for k, v in policy.state_dict().items()}
+        with pytest.raises(ValueError, match="lr_schedule"):
+            behaviour_clone(policy, arrays, lr_schedule="step")
+        assert all(torch.equal(before[k], v) for k, v in policy.state_dict().items())
+    finally:
+        policy.load_state_dict(saved)
