@@ -148,13 +148,16 @@ def scale_velocity(pos: np.ndarray, live: np.ndarray, template: np.ndarray, gain
     if live.sum() < 2:
         return out
     rel = pos[live] - pos[live].mean(axis=0)
-    tmpl = template[live] - template[live].mean(axis=0)
-    radius = np.sqrt(np.mean(np.sum(rel * rel, axis=1)))
+    radius = _rms_radius(rel)
     if radius < 1e-6:
         return out
-    r_template = np.sqrt(np.mean(np.sum(tmpl * tmpl, axis=1)))
-    out[live] = gain * (r_template / radius - 1.0) * rel
+    out[live] = gain * (_rms_radius(template[live] - template[live].mean(axis=0)) / radius - 1.0) * rel
     return out
+
+
+def _rms_radius(rel: np.ndarray) -> float:
+    """RMS norm of the rows of ``rel`` (positions about their centroid)."""
+    return float(np.sqrt(np.mean(np.sum(rel * rel, axis=1))))
 
 
 class LocalPlannerController(SensorPlannerController):
@@ -196,12 +199,12 @@ class LocalPlannerController(SensorPlannerController):
         """World-frame goal positions and velocities (N, 3) one decision ahead."""
         env = self.env
         s, dt, live = env.world.state, env.decision_period, env.alive
-        target, est_v, _ = target_ahead(env)
+        target, est_v, template = target_ahead(env)
         grad = env.formation_gradient()
         centroid = s.pos[live].mean(axis=0) if live.any() else target
         vel = est_v + self.attraction * (target - centroid - est_v * dt) - self.shape_gain * grad
         if self.scale_gain > 0:
-            vel = vel + scale_velocity(s.pos, live, env.schedule.template_at(env.time), self.scale_gain)
+            vel = vel + scale_velocity(s.pos, live, template, self.scale_gain)
         vel = vel + neighbour_repulsion(s.pos, live, self.safe_distance, self.neighbour_gain)
         vel = clip_norm(vel, self.max_speed)
         return s.pos + vel * dt, vel
