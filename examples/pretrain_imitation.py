@@ -43,7 +43,7 @@ from gym_uav_formation.baselines import (IAPFController, LocalPlannerController,
                                          SlotPlannerController, VRBController)
 from gym_uav_formation.rewards import RewardConfig
 from policies.controllers import PolicyController
-from policies.imitation import LOSSES, LR_SCHEDULES, SOFT_LOSSES, Dataset, behaviour_clone, collect
+from policies.imitation import LOSSES, LR_SCHEDULES, SOFT_LOSSES, Dataset, RefinementNoise, behaviour_clone, collect
 from policies.mappo import MAPPO
 from policies.vec_env import make_formation_vec_env
 
@@ -82,6 +82,7 @@ class Config:
     data: str = ""  # start from the samples of this file (an earlier run's <out>/dataset.npz), or of a comma list of them: DAgger aggregates across runs
     voxel_preset: str = "paper"  # voxel front end of a fresh policy (policies.features.VOXEL_PRESETS), as train_mappo.py
     student_shield: bool = False  # fly the student behind its collision shield (as it is deployed)
+    student_refine_noise: float = 0.0  # std of Gaussian noise on the flown student's refinements ([-1, 1] units; policies.imitation.RefinementNoise, DART); 0: none
     tensorboard: str = ""  # also log the cloning fits to this TensorBoard directory (SB3's logger)
     progress: bool = False  # a progress bar over the cloning epochs
     # the primitive mask of the env (gym_uav_formation.action_mask.MaskConfig): the student flies with it,
@@ -114,6 +115,8 @@ def parse() -> Config:
         ap.error("--expert-scale-gain is a gain of the local-planner expert")
     if not (np.isfinite(cfg.expert_scale_gain) and cfg.expert_scale_gain >= 0):
         ap.error("--expert-scale-gain must be finite and >= 0")
+    if not (np.isfinite(cfg.student_refine_noise) and cfg.student_refine_noise >= 0):
+        ap.error("--student-refine-noise must be finite and >= 0")
     from gym_uav_formation.envs import SCENARIOS
 
     unknown = [s for s in scenarios(cfg) if s not in SCENARIOS]
@@ -166,6 +169,8 @@ def main(cfg: Config) -> Path:
         seeds = range(cfg.seed + rnd * cfg.episodes, cfg.seed + (rnd + 1) * cfg.episodes)
         beta = 1.0 if rnd < first_student_round else cfg.beta / 2 ** (rnd - first_student_round)
         student = None if rnd < first_student_round else PolicyController(model.policy, shield=cfg.student_shield)
+        if student is not None and cfg.student_refine_noise > 0:
+            student = RefinementNoise(student, cfg.student_refine_noise, seed=cfg.seed + rnd)
 
         def progress(seed: int, metrics: dict) -> None:
             keys = ("tracking_error_m", "collision_rate_pct", "formation_error_pct")

@@ -12,6 +12,8 @@ observation (voxels, graph, self state), so what it learns is the mapping from s
 - :func:`behaviour_clone` maximises ``log pi(a_expert | o)`` of the hybrid distribution (both the
   primitive and its refinement) and, optionally, fits the centralized value head to the
   discounted returns through ValueNorm, so PPO fine-tuning starts from a sensible critic.
+- :class:`RefinementNoise` flies a student with Gaussian noise on its refinement (DART, Laskey et
+  al. 2017): the states its refinement errors lead to, labelled by the expert.
 - With ``collect(..., soft_labels=True)`` every sample also carries the expert's best refinement
   and cost for *every* primitive and the observation's primitive mask (:data:`SOFT_KEYS`), which
   the losses ``"soft"`` and ``"safe-ce-mse"`` of :func:`behaviour_clone` use.
@@ -127,6 +129,39 @@ class Dataset:
 def expert_flat_actions(actions: dict[str, dict[str, Any]]) -> dict[str, np.ndarray]:
     """The env's per-agent action dicts as the policy's flat ``[k, u (9)]`` rows."""
     return {a: np.concatenate([[float(v["primitive"])], np.asarray(v["refine"], np.float32)]) for a, v in actions.items()}
+
+
+class RefinementNoise:
+    """An ``act``-protocol controller with Gaussian noise of standard deviation ``std`` on every
+    refinement (its ``[-1, 1]`` units), clipped back to ``[-1, 1]``; the primitive is left as it is.
+
+    DART (Laskey et al. 2017) for the DAgger rounds of :func:`collect`: the students lose UAVs
+    where their refinement strays from the expert's (a sum of squared errors of about 0.035 over the
+    9 values, so about 0.06 each, which on the terminal velocity is about 0.5 m/s), in states their
+    deterministic flights rarely reach. The noise puts such states in the data, with the expert's
+    labels. The generator is reseeded at every :meth:`reset` from ``seed`` and the episode's
+    ``env_info["seed"]``, so an episode's noise depends on neither the episode order nor the process.
+    """
+
+    def __init__(self, controller: Any, std: float, seed: int = 0) -> None:
+        if not (np.isfinite(std) and std >= 0):
+            raise ValueError(f"the refinement noise must be finite and >= 0, got {std!r}")
+        self.controller, self.std, self.seed = controller, float(std), int(seed)
+        self._rng = np.random.default_rng(self.seed)
+
+    def reset(self, env_info: Optional[dict] = None) -> None:
+        self.controller.reset(env_info)
+        episode = (env_info or {}).get("seed")
+        self._rng = np.random.default_rng([self.seed] + ([] if episode is None else [int(episode)]))
+
+    def act(self, observations: dict) -> dict:
+        actions = self.controller.act(observations)
+        out = {}
+        for a in sorted(actions):  # a fixed draw order, whatever the dict's
+            u = np.asarray(actions[a]["refine"], dtype=np.float64)
+            noisy = np.clip(u + self.std * self._rng.standard_normal(u.shape), -1.0, 1.0)
+            out[a] = {**actions[a], "refine": noisy.astype(np.asarray(actions[a]["refine"]).dtype)}
+        return {a: out[a] for a in actions}
 
 
 def collect(env_kwargs: dict, expert_factory: Callable[[], Any], seeds: Sequence[int], *,

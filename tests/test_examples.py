@@ -111,7 +111,8 @@ def test_pretrain_imitation_mixes_scenarios_saves_its_samples_and_refits_them(mo
     assert (tmp_path / "b" / "final.zip").is_file() and not (tmp_path / "b" / "dataset.npz").exists()
     for bad in (["--rounds", "0"], ["--scenario", "paper-low,nowhere"], ["--bc-loss", "l1"],
                 ["--expert", "vrb", "--expert-repulsion", "0"], ["--expert", "iapf", "--expert-scale-gain", "0.5"],
-                ["--expert", "local-planner", "--expert-scale-gain", "-1"]):
+                ["--expert", "local-planner", "--expert-scale-gain", "-1"], ["--student-refine-noise", "-0.1"],
+                ["--student-refine-noise", "nan"]):
         monkeypatch.setattr(sys, "argv", ["pretrain_imitation.py", *bad])
         with pytest.raises(SystemExit):
             pretrain.parse()

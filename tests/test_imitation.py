@@ -10,7 +10,7 @@ pytest.importorskip("stable_baselines3")
 
 from gym_uav_formation.baselines import IAPFController  # noqa: E402
 from policies.controllers import PolicyController  # noqa: E402
-from policies.imitation import Dataset, behaviour_clone, collect  # noqa: E402
+from policies.imitation import Dataset, RefinementNoise, behaviour_clone, collect  # noqa: E402
 from policies.mappo import MAPPO  # noqa: E402
 from policies.vec_env import make_formation_vec_env  # noqa: E402
 
@@ -60,6 +60,56 @@ def test_dagger_round_flies_the_student(model):
     assert np.all(np.abs(flown["actions"][:, 1:]) <= 1.0)
     with pytest.raises(ValueError, match="empty"):
         behaviour_clone(model.policy, Dataset(), epochs=1)
+
+
+class _Fixed:
+    """A controller that gives every agent the same primitive and refinement, and counts its resets."""
+
+    def __init__(self, refine: np.ndarray) -> None:
+        self.refine, self.resets = refine, 0
+
+    def reset(self, env_info=None) -> None:
+        self.resets += 1
+
+    def act(self, observations: dict) -> dict:
+        return {a: {"primitive": 7, "refine": self.refine.astype(np.float32)} for a in observations}
+
+
+def test_refinement_noise_has_the_given_spread_keeps_the_primitive_and_clips():
+    agents = {f"uav_{i}": {} for i in range(400)}
+    noisy = RefinementNoise(_Fixed(np.zeros(9)), std=0.05, seed=3)
+    noisy.reset({"seed": 11})
+    acts = noisy.act(agents)
+    assert noisy.controller.resets == 1 and list(acts) == list(agents)
+    u = np.stack([acts[a]["refine"] for a in agents])
+    assert u.dtype == np.float32 and all(acts[a]["primitive"] == 7 for a in agents)
+    # 3600 draws: the sample std within 5 % of 0.05 (its standard error is 1.2 %), the mean near 0
+    assert abs(u.std() - 0.05) < 0.0025 and abs(u.mean()) < 0.005
+    edge = RefinementNoise(_Fixed(np.ones(9)), std=0.5, seed=3)
+    edge.reset({"seed": 11})
+    v = np.stack([a["refine"] for a in edge.act(agents).values()])
+    assert v.max() <= 1.0 and v.min() >= -1.0 and (v == 1.0).mean() > 0.45  # half the draws go past 1
+    quiet = RefinementNoise(_Fixed(np.full(9, 0.3)), std=0.0)
+    quiet.reset({"seed": 0})
+    assert all(np.array_equal(a["refine"], np.full(9, 0.3, np.float32)) for a in quiet.act(agents).values())
+
+
+def test_refinement_noise_replays_per_episode_seed():
+    agents = {"uav_1": {}, "uav_0": {}}
+    noisy = RefinementNoise(_Fixed(np.zeros(9)), std=0.1, seed=5)
+    draws = []
+    for episode in (4, 9, 4):
+        noisy.reset({"seed": episode})
+        draws.append(noisy.act(agents))
+    assert all(np.array_equal(draws[0][a]["refine"], draws[2][a]["refine"]) for a in agents)
+    assert not np.array_equal(draws[0]["uav_0"]["refine"], draws[1]["uav_0"]["refine"])
+    # the draw order is the agents' sorted order, not the dict's
+    noisy.reset({"seed": 4})
+    swapped = noisy.act({"uav_0": {}, "uav_1": {}})
+    assert all(np.array_equal(swapped[a]["refine"], draws[0][a]["refine"]) for a in agents)
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="refinement noise"):
+            RefinementNoise(_Fixed(np.zeros(9)), std=bad)
 
 
 def test_a_saved_dataset_loads_the_same_samples_and_grows(tmp_path):
