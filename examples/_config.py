@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import asdict
-from typing import TypeVar
+from typing import Optional, TypeVar
+
+import numpy as np
 
 T = TypeVar("T")
 
@@ -24,3 +26,15 @@ def config_parser(config_cls: type, description: str) -> argparse.ArgumentParser
         else:
             ap.add_argument(flag, type=type(value), default=value)
     return ap
+
+
+def mask_fallback_tolerance(cfg) -> Optional[float]:
+    """A script's ``--mask-fallback-tolerance`` as :attr:`MaskConfig.fallback_tolerance`: None (off) when negative."""
+    t = float(cfg.mask_fallback_tolerance)
+    return None if t < 0 else t
+
+
+def check_mask_fallback_tolerance(ap: argparse.ArgumentParser, cfg) -> None:
+    """Refuse a NaN or infinite ``--mask-fallback-tolerance`` at parse time, before any flight."""
+    if not np.isfinite(cfg.mask_fallback_tolerance):
+        ap.error(f"--mask-fallback-tolerance must be finite (negative: off), got {cfg.mask_fallback_tolerance!r}")

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from _config import config_parser
+from _config import check_mask_fallback_tolerance, config_parser, mask_fallback_tolerance
 from _curves import line_plot
 from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output_format
 from tqdm.auto import tqdm
@@ -90,6 +90,7 @@ class Config:
     mask_horizon: float = 1.0  # s
     mask_margin: float = 0.3  # m
     mask_open_far_face: bool = False  # free depth columns do not block beyond range - margin (MaskConfig.open_far_face)
+    mask_fallback_tolerance: float = -1.0  # m; >= 0: where no primitive is clear, all within this of the clearest stay allowed (MaskConfig.fallback_tolerance); < 0: the clearest alone
 
 
 def parse() -> Config:
@@ -115,6 +116,7 @@ def parse() -> Config:
         ap.error("--expert-scale-gain is a gain of the local-planner expert")
     if not (np.isfinite(cfg.expert_scale_gain) and cfg.expert_scale_gain >= 0):
         ap.error("--expert-scale-gain must be finite and >= 0")
+    check_mask_fallback_tolerance(ap, cfg)
     if not (np.isfinite(cfg.student_refine_noise) and cfg.student_refine_noise >= 0):
         ap.error("--student-refine-noise must be finite and >= 0")
     from gym_uav_formation.envs import SCENARIOS
@@ -132,7 +134,8 @@ def scenarios(cfg: Config) -> list[str]:
 def env_kwargs(cfg: Config, scenario: str = "") -> dict:
     return dict(scenario=scenario or scenarios(cfg)[0], num_uavs=cfg.num_uavs, max_steps=cfg.max_steps, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s),
                 mask_config=MaskConfig(horizon=cfg.mask_horizon, margin=cfg.mask_margin,
-                                                      open_far_face=cfg.mask_open_far_face))
+                                                      open_far_face=cfg.mask_open_far_face,
+                                                      fallback_tolerance=mask_fallback_tolerance(cfg)))
 
 
 def main(cfg: Config) -> Path:

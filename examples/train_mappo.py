@@ -29,7 +29,7 @@ from typing import Optional
 
 import numpy as np
 import torch
-from _config import config_parser
+from _config import check_mask_fallback_tolerance, config_parser, mask_fallback_tolerance
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output_format
 from stable_baselines3.common.save_util import load_from_zip_file
@@ -92,11 +92,14 @@ class Config:
     mask_horizon: float = 1.0  # s
     mask_margin: float = 0.3  # m
     mask_open_far_face: bool = False  # free depth columns do not block beyond range - margin (MaskConfig.open_far_face)
+    mask_fallback_tolerance: float = -1.0  # m; >= 0: where no primitive is clear, all within this of the clearest stay allowed (MaskConfig.fallback_tolerance); < 0: the clearest alone
 
 
 def parse() -> Config:
     ap = config_parser(Config, __doc__.splitlines()[0])
-    return Config(**vars(ap.parse_args()))
+    cfg = Config(**vars(ap.parse_args()))
+    check_mask_fallback_tolerance(ap, cfg)
+    return cfg
 
 
 def make_env(cfg: Config, seed: Optional[int] = None):
@@ -105,7 +108,8 @@ def make_env(cfg: Config, seed: Optional[int] = None):
                                   collision_terminates=cfg.collision_terminates, collision_penalty=cfg.collision_penalty,
                                   crash_penalty=cfg.crash_penalty,
                                   mask_config=MaskConfig(horizon=cfg.mask_horizon, margin=cfg.mask_margin,
-                                                      open_far_face=cfg.mask_open_far_face))
+                                                      open_far_face=cfg.mask_open_far_face,
+                                                      fallback_tolerance=mask_fallback_tolerance(cfg)))
 
 
 def resume_path(cfg: Config) -> str:

@@ -22,8 +22,8 @@ For every primitive ``k`` of the library the rule scores one **nominal segment**
 The path is sampled over ``horizon`` seconds and scored with the shield's
 :func:`~gym_uav_formation.shield.path_clearance` against the depth channel of the voxel map eroded
 by ``margin`` and against the other UAVs of ``nodes`` at constant velocity. A primitive is allowed
-when its clearance is positive; a row where none is stays with its clearest primitive, so a mask is
-never empty. All maths is batched over (N, P) with numpy, and reads nothing but the observation.
+when its clearance is positive; a row where none is keeps its clearest primitive (or, with
+:attr:`MaskConfig.fallback_tolerance`, every one nearly as clear), so a mask is never empty. All maths is batched over (N, P) with numpy, and reads nothing but the observation.
 """
 
 from __future__ import annotations
@@ -65,6 +65,13 @@ class MaskConfig:
             points beyond ``range - margin``. Off (the default, and every policy before the sixth
             session): the window's far face, eroded by ``margin``, reads as a wall, which with a 2 s
             horizon closes the forward primitives above about 2.4 m/s for no obstacle at all.
+        fallback_tolerance: which primitives a row keeps when none is clear. ``None`` (the
+            default, and every policy before the tenth session): the clearest alone, ties going to
+            the lowest index. A number ``t >= 0``: every primitive within ``t`` metres of the
+            clearest, so the policy chooses among them. Why: a path into the eroded ground scores
+            ``-margin - x`` at its first sample there, the same for every primitive that reaches it
+            at that ``x``; a UAV descending near the ground then had all 15 tied and kept index 0, the
+            lower-right primitive, where its teacher climbs (``policies/pretrained/campaign/README.md``).
     """
 
     horizon: float = 1.0
@@ -75,8 +82,12 @@ class MaskConfig:
     neighbour_margin: float = 0.4
     neighbour_horizon: float = 0.5
     open_far_face: bool = False
+    fallback_tolerance: Optional[float] = None
 
     def __post_init__(self) -> None:
+        t = self.fallback_tolerance
+        if t is not None and (isinstance(t, bool) or not (np.isfinite(t) and t >= 0)):
+            raise ValueError(f"MaskConfig.fallback_tolerance must be None or finite and >= 0, got {t!r}")
         for name in ("horizon", "neighbour_horizon"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
@@ -236,19 +247,25 @@ def primitive_clearances(
                           neighbour_horizon=config.neighbour_horizon, open_far_face=config.open_far_face)
 
 
-def mask_from_clearance(clearance: np.ndarray) -> np.ndarray:
-    """(N, P) int8: 1 where the clearance is positive; a row with none keeps its clearest primitive."""
+def mask_from_clearance(clearance: np.ndarray, tolerance: Optional[float] = None) -> np.ndarray:
+    """(N, P) int8: 1 where the clearance is positive; a row with none keeps its clearest primitive
+    (``tolerance`` None; ties: the lowest index) or every primitive within ``tolerance`` of it."""
     allowed = clearance > 0
     empty = ~allowed.any(axis=1)
     if empty.any():
-        allowed[np.flatnonzero(empty), np.argmax(clearance[empty], axis=1)] = True
+        rows = clearance[empty]
+        if tolerance is None:
+            allowed[np.flatnonzero(empty), np.argmax(rows, axis=1)] = True
+        else:
+            allowed[empty] = rows >= rows.max(axis=1, keepdims=True) - tolerance
     return allowed.astype(np.int8)
 
 
 def primitive_mask(velocity: np.ndarray, voxels: np.ndarray, nodes: Optional[np.ndarray] = None,
                    node_mask: Optional[np.ndarray] = None, **kwargs) -> np.ndarray:
     """(N, P) int8 mask of the allowed primitives (module docstring); keywords of :func:`primitive_clearances`."""
-    return mask_from_clearance(primitive_clearances(velocity, voxels, nodes, node_mask, **kwargs))
+    tolerance = kwargs.get("config", MaskConfig()).fallback_tolerance
+    return mask_from_clearance(primitive_clearances(velocity, voxels, nodes, node_mask, **kwargs), tolerance)
 
 
 def observations_mask(observations: Sequence[Mapping[str, np.ndarray]], **kwargs) -> np.ndarray:

@@ -143,6 +143,43 @@ def test_a_mask_is_never_empty_and_keeps_the_clearest():
     assert (clear <= 0).all() and mask.sum() == 1 and mask[np.argmax(clear[0])] == 1
 
 
+def _ground_map(altitude: float) -> np.ndarray:
+    """An empty window over flat ground ``altitude`` metres below the UAV (the sensor's below-ground rows)."""
+    vox = _open_map()
+    below = 2.5 - (np.arange(CFG.nz) + 0.5) * CFG.resolution + altitude < 0  # window rows under z = 0
+    vox[0, 0, below], vox[0, 1, below], vox[0, 2, below] = 0.0, 1.0, 1.0 / CFG.nx
+    return vox
+
+
+def test_fallback_tolerance_lets_the_policy_choose_among_the_tied_clearest():
+    clear = np.array([[-1.0, -1.0, -1.05, -2.0], [-1.0, 0.5, -1.0, -1.0]])
+    np.testing.assert_array_equal(mask_from_clearance(clear), [[1, 0, 0, 0], [0, 1, 0, 0]])
+    np.testing.assert_array_equal(mask_from_clearance(clear, 0.0), [[1, 1, 0, 0], [0, 1, 0, 0]])
+    np.testing.assert_array_equal(mask_from_clearance(clear, 0.1), [[1, 1, 1, 0], [0, 1, 0, 0]])
+    # a UAV 0.5 m up, descending at 0.5 m/s: every nominal path enters the eroded ground, and the
+    # widest turns do so at the same x (worst clearance -margin - x, tied)
+    vel, vox = np.array([[0.64, 0.0, -0.5]]), _ground_map(0.5)
+    base = MaskConfig(horizon=2.0, open_far_face=True)
+    clear = primitive_clearances(vel, vox, config=base)[0]
+    assert (clear < 0).all()
+    tied = np.flatnonzero(clear == clear.max())
+    assert len(tied) > 1
+    old = primitive_mask(vel, vox, config=base)[0]
+    assert np.flatnonzero(old).tolist() == [tied[0]]  # the lowest index of the tie: a diving primitive
+    assert LIB.local_endpoints()[tied[0], 2] < 0
+    ties = primitive_mask(vel, vox, config=MaskConfig(horizon=2.0, open_far_face=True, fallback_tolerance=0.0))[0]
+    assert np.flatnonzero(ties).tolist() == tied.tolist()
+    assert (LIB.local_endpoints()[tied, 2] > 0).any()  # a climb among them
+    near = primitive_mask(vel, vox, config=MaskConfig(horizon=2.0, open_far_face=True, fallback_tolerance=0.1))[0]
+    assert np.all(near >= ties) and np.array_equal(near.astype(bool), clear >= clear.max() - 0.1)
+    # where a primitive is clear the tolerance changes nothing
+    assert np.array_equal(primitive_mask(vel, _open_map(), config=MaskConfig(fallback_tolerance=0.1)),
+                          primitive_mask(vel, _open_map()))
+    for bad in (-0.1, float("nan"), float("inf"), True):
+        with pytest.raises(ValueError, match="fallback_tolerance"):
+            MaskConfig(fallback_tolerance=bad)
+
+
 def test_neighbours_within_the_margin_close_primitives():
     vel = np.array([[1.0, 0.0, 0.0]])
     nodes = np.zeros((1, 4, 10))

@@ -33,6 +33,30 @@ def test_training_scripts_parse_boolean_flags(monkeypatch):
     assert pretrain.parse().student_shield is False
 
 
+def test_training_scripts_pass_the_mask_fallback_tolerance_to_the_env(monkeypatch):
+    """--mask-fallback-tolerance reaches the env's MaskConfig (negative: off, None); NaN is refused at parse time."""
+    import pytest
+
+    pytest.importorskip("stable_baselines3")
+    train, pretrain = _load_example(monkeypatch, "train_mappo"), _load_example(monkeypatch, "pretrain_imitation")
+    for script, module in (("train_mappo.py", train), ("pretrain_imitation.py", pretrain)):
+        monkeypatch.setattr(sys, "argv", [script])
+        assert module.parse().mask_fallback_tolerance < 0
+        monkeypatch.setattr(sys, "argv", [script, "--mask-fallback-tolerance", "nan"])
+        with pytest.raises(SystemExit):
+            module.parse()
+    monkeypatch.setattr(sys, "argv", ["pretrain_imitation.py", "--mask-fallback-tolerance", "0.1", "--mask-horizon", "2"])
+    config = pretrain.env_kwargs(pretrain.parse())["mask_config"]
+    assert config.fallback_tolerance == 0.1 and config.horizon == 2.0
+    monkeypatch.setattr(sys, "argv", ["pretrain_imitation.py"])
+    assert pretrain.env_kwargs(pretrain.parse())["mask_config"].fallback_tolerance is None
+    monkeypatch.setattr(sys, "argv", ["train_mappo.py", "--mask-fallback-tolerance", "0.2"])
+    cfg = train.parse()
+    env = train.make_env(train.Config(**{**cfg.__dict__, "n_envs": 1, "dynamics": "kinematic"}))
+    assert env.get_attr("mask_config", [0])[0].fallback_tolerance == 0.2
+    env.close()
+
+
 def test_train_mappo_writes_tensorboard_events_and_resumes(monkeypatch, tmp_path):
     """--tensorboard DIR gives event files that TensorBoard's reader parses; --resume auto continues the count."""
     import importlib.util
