@@ -23,7 +23,8 @@ The path is sampled over ``horizon`` seconds and scored with the shield's
 :func:`~gym_uav_formation.shield.path_clearance` against the depth channel of the voxel map eroded
 by ``margin`` and against the other UAVs of ``nodes`` at constant velocity. A primitive is allowed
 when its clearance is positive; a row where none is keeps its clearest primitive (or, with
-:attr:`MaskConfig.fallback_tolerance`, every one nearly as clear), so a mask is never empty. All maths is batched over (N, P) with numpy, and reads nothing but the observation.
+:attr:`MaskConfig.fallback_tolerance`, every one nearly as clear), so a mask is never empty.
+All maths is batched over (N, P) with numpy, and reads nothing but the observation.
 """
 
 from __future__ import annotations
@@ -70,8 +71,8 @@ class MaskConfig:
             the lowest index. A number ``t >= 0``: every primitive within ``t`` metres of the
             clearest, so the policy chooses among them. Why: a path into the eroded ground scores
             ``-margin - x`` at its first sample there, the same for every primitive that reaches it
-            at that ``x``; a UAV descending near the ground then had all 15 tied and kept index 0, the
-            lower-right primitive, where its teacher climbs (``policies/pretrained/campaign/README.md``).
+            at that ``x``; a UAV descending near the ground then had the widest turns tied, up and down
+            alike, and kept index 0, the lower-right primitive, where its teacher climbed (``policies/pretrained/campaign/README.md``).
     """
 
     horizon: float = 1.0
