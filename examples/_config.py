@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import asdict
-from typing import Optional, TypeVar
+from typing import TypeVar
 
 import numpy as np
+
+from gym_uav_formation.action_mask import MaskConfig
 
 T = TypeVar("T")
 
@@ -28,10 +30,11 @@ def config_parser(config_cls: type, description: str) -> argparse.ArgumentParser
     return ap
 
 
-def mask_fallback_tolerance(cfg) -> Optional[float]:
-    """A script's ``--mask-fallback-tolerance`` as :attr:`MaskConfig.fallback_tolerance`: None (off) when negative."""
+def mask_config(cfg) -> MaskConfig:
+    """The env's primitive mask from a script's ``--mask-*`` flags (a negative ``--mask-fallback-tolerance``: None, off)."""
     t = float(cfg.mask_fallback_tolerance)
-    return None if t < 0 else t
+    return MaskConfig(horizon=cfg.mask_horizon, margin=cfg.mask_margin, open_far_face=cfg.mask_open_far_face,
+                      fallback_tolerance=None if t < 0 else t)
 
 
 def check_mask_fallback_tolerance(ap: argparse.ArgumentParser, cfg) -> None:

@@ -33,12 +33,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from _config import check_mask_fallback_tolerance, config_parser, mask_fallback_tolerance
+from _config import check_mask_fallback_tolerance, config_parser, mask_config
 from _curves import line_plot
 from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output_format
 from tqdm.auto import tqdm
 
-from gym_uav_formation.action_mask import MaskConfig
 from gym_uav_formation.baselines import (IAPFController, LocalPlannerController, SensorPlannerController,
                                          SlotPlannerController, VRBController)
 from gym_uav_formation.rewards import RewardConfig
@@ -133,9 +132,7 @@ def scenarios(cfg: Config) -> list[str]:
 
 def env_kwargs(cfg: Config, scenario: str = "") -> dict:
     return dict(scenario=scenario or scenarios(cfg)[0], num_uavs=cfg.num_uavs, max_steps=cfg.max_steps, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s),
-                mask_config=MaskConfig(horizon=cfg.mask_horizon, margin=cfg.mask_margin,
-                                                      open_far_face=cfg.mask_open_far_face,
-                                                      fallback_tolerance=mask_fallback_tolerance(cfg)))
+                mask_config=mask_config(cfg))
 
 
 def main(cfg: Config) -> Path:

@@ -29,12 +29,11 @@ from typing import Optional
 
 import numpy as np
 import torch
-from _config import check_mask_fallback_tolerance, config_parser, mask_fallback_tolerance
+from _config import check_mask_fallback_tolerance, config_parser, mask_config
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output_format
 from stable_baselines3.common.save_util import load_from_zip_file
 
-from gym_uav_formation.action_mask import MaskConfig
 from gym_uav_formation.rewards import RewardConfig
 from policies.anchor import AnchorPhase
 from policies.mappo import MAPPO
@@ -107,9 +106,7 @@ def make_env(cfg: Config, seed: Optional[int] = None):
                                   num_uavs=cfg.num_uavs, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s),
                                   collision_terminates=cfg.collision_terminates, collision_penalty=cfg.collision_penalty,
                                   crash_penalty=cfg.crash_penalty,
-                                  mask_config=MaskConfig(horizon=cfg.mask_horizon, margin=cfg.mask_margin,
-                                                      open_far_face=cfg.mask_open_far_face,
-                                                      fallback_tolerance=mask_fallback_tolerance(cfg)))
+                                  mask_config=mask_config(cfg))
 
 
 def resume_path(cfg: Config) -> str:

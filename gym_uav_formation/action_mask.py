@@ -265,7 +265,8 @@ def mask_from_clearance(clearance: np.ndarray, tolerance: Optional[float] = None
 def primitive_mask(velocity: np.ndarray, voxels: np.ndarray, nodes: Optional[np.ndarray] = None,
                    node_mask: Optional[np.ndarray] = None, **kwargs) -> np.ndarray:
     """(N, P) int8 mask of the allowed primitives (module docstring); keywords of :func:`primitive_clearances`."""
-    tolerance = kwargs.get("config", MaskConfig()).fallback_tolerance
+    config = kwargs.get("config")  # the default config's tolerance is None
+    tolerance = None if config is None else config.fallback_tolerance
     return mask_from_clearance(primitive_clearances(velocity, voxels, nodes, node_mask, **kwargs), tolerance)
 
 

@@ -158,9 +158,9 @@ class RefinementNoise:
         actions = self.controller.act(observations)
         out = {}
         for a in sorted(actions):  # a fixed draw order, whatever the dict's
-            u = np.asarray(actions[a]["refine"], dtype=np.float64)
-            noisy = np.clip(u + self.std * self._rng.standard_normal(u.shape), -1.0, 1.0)
-            out[a] = {**actions[a], "refine": noisy.astype(np.asarray(actions[a]["refine"]).dtype)}
+            u = np.asarray(actions[a]["refine"])
+            noisy = np.clip(u.astype(np.float64) + self.std * self._rng.standard_normal(u.shape), -1.0, 1.0)
+            out[a] = {**actions[a], "refine": noisy.astype(u.dtype)}
         return {a: out[a] for a in actions}
 
 
