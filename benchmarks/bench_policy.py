@@ -32,8 +32,9 @@ def latency_ms(fn, inputs, repeats: int) -> float:
         return median_ms(lambda: fn(*inputs), repeats, warmup=5)
 
 
-def live_observations(checkpoint: str, decisions: int = 40) -> list[dict]:
-    """Observation dicts of N = 6 on paper-medium (full physics, seed 100) flown by the checkpoint, every 4th decision."""
+def live_observations(checkpoint: str, decisions: int = 40):
+    """Observation dicts of N = 6 on paper-medium (full physics, seed 100) flown by the checkpoint, every
+    4th decision, and the env that made them (still open: the timed controllers are reset with it)."""
     from gym_uav_formation.envs import FormationTrackingEnv
 
     env = FormationTrackingEnv("paper-medium", num_uavs=6, dynamics="pybullet", max_steps=decisions)
@@ -46,24 +47,27 @@ def live_observations(checkpoint: str, decisions: int = 40) -> list[dict]:
             out.append({a: {k: v for k, v in o.items() if k != "primitive_mask"} for a, o in obs.items()})
         obs, *_ = env.step(ctrl.act(obs))
         obs = {a: obs[a] for a in env.agents}
-    env.close()
-    return out
+    return out, env
 
 
 def deployed_latency(checkpoint: str, repeats: int) -> dict:
     from gym_uav_formation.action_mask import observations_mask
 
-    frames = live_observations(checkpoint)
+    frames, env = live_observations(checkpoint)
     out = {"checkpoint": checkpoint, "frames": len(frames)}
     for name, kw in (("eager", {}), ("torchscript", {"torchscript": True})):
         ctrl = load_policy(checkpoint, primitive_mask=True, **kw)
+        ctrl.reset({"env": env})  # the env's action semantics for the masks computed inside act()
         ctrl.act(frames[0])  # traces the TorchScript actor
         times = [median_ms(lambda f=f: ctrl.act(f), repeats, warmup=2) for f in frames]
         out[f"{name}_act_ms_per_uav"] = float(np.median(times)) / 6
 
-    config = {"config": ctrl.mask_config} if ctrl.mask_config is not None else {}  # the mask it trained with
-    out["mask_ms_per_uav"] = float(np.median([median_ms(lambda f=f: observations_mask(list(f.values()), **config), repeats,
+    kwargs = dict(env.mask_kwargs)  # the env's action semantics, and the mask the checkpoint trained with
+    if ctrl.mask_config is not None:
+        kwargs["config"] = ctrl.mask_config
+    out["mask_ms_per_uav"] = float(np.median([median_ms(lambda f=f: observations_mask(list(f.values()), **kwargs), repeats,
                                                         warmup=2) for f in frames])) / 6
+    env.close()
     print(f"deployed act() at N=6, mask inside: eager {out['eager_act_ms_per_uav']:.3f} ms/UAV, torchscript "
           f"{out['torchscript_act_ms_per_uav']:.3f} ms/UAV (mask alone {out['mask_ms_per_uav']:.3f}); goal <= 0.5", flush=True)
     return out

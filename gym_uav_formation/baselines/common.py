@@ -115,8 +115,7 @@ class PrimitiveMapper:
             return (index[rows, keep].reshape(n, -1), refine[rows, keep].reshape(n, -1, 9))
         return index.reshape(n, -1), refine.reshape(n, -1, 9)
 
-    def __call__(self, goal_pos: np.ndarray, goal_vel: np.ndarray,
-                 live: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray]:
+    def __call__(self, goal_pos: np.ndarray, goal_vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Actions (index (N,), refine (N, 9)) of all UAVs for world-frame goals (N, 3) one decision ahead."""
         index, refine, cost = self.scored(goal_pos, goal_vel)
         best = np.argmin(cost, axis=1)
