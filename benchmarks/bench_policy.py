@@ -62,9 +62,7 @@ def deployed_latency(checkpoint: str, repeats: int) -> dict:
         times = [median_ms(lambda f=f: ctrl.act(f), repeats, warmup=2) for f in frames]
         out[f"{name}_act_ms_per_uav"] = float(np.median(times)) / 6
 
-    kwargs = dict(env.mask_kwargs)  # the env's action semantics, and the mask the checkpoint trained with
-    if ctrl.mask_config is not None:
-        kwargs["config"] = ctrl.mask_config
+    kwargs = ctrl._mask_kwargs  # what act() masks with: the env's action semantics, the checkpoint's mask
     out["mask_ms_per_uav"] = float(np.median([median_ms(lambda f=f: observations_mask(list(f.values()), **kwargs), repeats,
                                                         warmup=2) for f in frames])) / 6
     env.close()
