@@ -40,12 +40,14 @@ from tqdm.auto import tqdm
 
 from gym_uav_formation.baselines import (IAPFController, LocalPlannerController, SensorPlannerController,
                                          SlotPlannerController, VRBController)
+from gym_uav_formation.baselines.common import check_velocity_scales
 from gym_uav_formation.rewards import RewardConfig
 from policies.controllers import PolicyController
 from policies.imitation import LOSSES, LR_SCHEDULES, SOFT_LOSSES, Dataset, RefinementNoise, behaviour_clone, collect
 from policies.mappo import MAPPO
 from policies.vec_env import make_formation_vec_env
 
+SENSOR_EXPERTS = ("sensor-planner", "local-planner")
 EXPERTS = {"iapf": IAPFController, "vrb": VRBController, "slot-planner": SlotPlannerController,
            "sensor-planner": SensorPlannerController, "local-planner": LocalPlannerController}
 
@@ -61,6 +63,8 @@ class Config:
     expert_neighbour_margin: float = 0.5
     expert_repulsion: float = 1.5  # IAPF's obstacle repulsion gain [m^3/s] (IAPFController.repulsion; the baseline's default 1.5)
     expert_scale_gain: float = 0.0  # local-planner's size term [1/s] (LocalPlannerController.scale_gain; 0: the size is free)
+    expert_velocity_scales: str = "1.0,0.5"  # sensor- and local-planner: terminal velocities tried, as multiples of the goal's (a 0 adds stops)
+    expert_centre_candidates: bool = False  # sensor- and local-planner: also try each primitive along its own direction (PrimitiveMapper)
     episodes: int = 12  # per round
     rounds: int = 3  # round 0 = expert only, then DAgger rounds; 0 with --data: one fit on those samples, no flights
     beta: float = 0.5  # expert probability in round 1, halved every later round
@@ -115,6 +119,13 @@ def parse() -> Config:
         ap.error("--expert-scale-gain is a gain of the local-planner expert")
     if not (np.isfinite(cfg.expert_scale_gain) and cfg.expert_scale_gain >= 0):
         ap.error("--expert-scale-gain must be finite and >= 0")
+    search = (cfg.expert_velocity_scales, cfg.expert_centre_candidates)
+    if cfg.expert not in SENSOR_EXPERTS and search != (Config.expert_velocity_scales, Config.expert_centre_candidates):
+        ap.error(f"--expert-velocity-scales and --expert-centre-candidates are options of {' and '.join(SENSOR_EXPERTS)}")
+    try:
+        check_velocity_scales(velocity_scales(cfg))
+    except ValueError as err:
+        ap.error(f"--expert-velocity-scales {cfg.expert_velocity_scales!r}: {err}")
     check_mask_fallback_tolerance(ap, cfg)
     if not (np.isfinite(cfg.student_refine_noise) and cfg.student_refine_noise >= 0):
         ap.error("--student-refine-noise must be finite and >= 0")
@@ -124,6 +135,14 @@ def parse() -> Config:
     if unknown or not scenarios(cfg):
         ap.error(f"--scenario: unknown {unknown or cfg.scenario!r}; choose from {sorted(SCENARIOS)}")
     return cfg
+
+
+def velocity_scales(cfg: Config) -> tuple[float, ...]:
+    """``--expert-velocity-scales`` as numbers (``ValueError`` for a non-number)."""
+    try:
+        return tuple(float(v) for v in cfg.expert_velocity_scales.split(",") if v.strip())
+    except ValueError:
+        raise ValueError("give a comma list of numbers") from None
 
 
 def scenarios(cfg: Config) -> list[str]:
@@ -162,6 +181,8 @@ def main(cfg: Config) -> Path:
     first_student_round = 0 if cfg.init else 1
     gains = {"iapf": dict(repulsion=cfg.expert_repulsion),
              "local-planner": dict(scale_gain=cfg.expert_scale_gain)}.get(cfg.expert, {})
+    if cfg.expert in SENSOR_EXPERTS:
+        gains.update(velocity_scales=velocity_scales(cfg), centre_candidates=cfg.expert_centre_candidates)
     expert = functools.partial(EXPERTS[cfg.expert], obstacle_margin=cfg.expert_obstacle_margin,
                                neighbour_margin=cfg.expert_neighbour_margin, **gains)
     names = scenarios(cfg)

@@ -136,10 +136,16 @@ def test_pretrain_imitation_mixes_scenarios_saves_its_samples_and_refits_them(mo
     for bad in (["--rounds", "0"], ["--scenario", "paper-low,nowhere"], ["--bc-loss", "l1"],
                 ["--expert", "vrb", "--expert-repulsion", "0"], ["--expert", "iapf", "--expert-scale-gain", "0.5"],
                 ["--expert", "local-planner", "--expert-scale-gain", "-1"], ["--student-refine-noise", "-0.1"],
-                ["--student-refine-noise", "nan"]):
+                ["--student-refine-noise", "nan"], ["--expert", "iapf", "--expert-centre-candidates"],
+                ["--expert", "local-planner", "--expert-velocity-scales", "1,x"],
+                ["--expert", "local-planner", "--expert-velocity-scales", ""]):
         monkeypatch.setattr(sys, "argv", ["pretrain_imitation.py", *bad])
         with pytest.raises(SystemExit):
             pretrain.parse()
+    monkeypatch.setattr(sys, "argv", ["pretrain_imitation.py", "--expert", "local-planner", "--expert-velocity-scales",
+                                      "1,0.5,0", "--expert-centre-candidates"])
+    cfg = pretrain.parse()
+    assert pretrain.velocity_scales(cfg) == (1.0, 0.5, 0.0) and cfg.expert_centre_candidates
 
 
 def _load_example(monkeypatch, name: str):

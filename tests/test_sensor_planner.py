@@ -170,3 +170,68 @@ def test_local_planner_needs_no_slot_identity(monkeypatch, scale_gain):
     with pytest.raises(ValueError, match="shape_gain"):
         LocalPlannerController(shape_gain=-1.0)
     env.close()
+
+
+def test_centre_candidates_add_each_primitive_along_its_own_direction():
+    """With ``centre_candidates`` every primitive's goal-aimed candidates come twice: as before, then with
+    zero angle offsets. The search is over a superset, so no primitive's best cost can rise."""
+    env = _env()
+    obs, _ = env.reset(seed=2)
+    n, k = env.num_uavs, env.library.n_primitives
+    rng = np.random.default_rng(5)
+    direction = rng.normal(size=(n, 3)) * [2.0, 2.0, 0.5]
+    goal_vel = rng.normal(size=(n, 3))
+    plain = PrimitiveMapper(env, obstacle_margin=0.4, neighbour_margin=0.5)
+    both = PrimitiveMapper(env, obstacle_margin=0.4, neighbour_margin=0.5, centre_candidates=True)
+    i0, r0 = plain.candidates(direction, goal_vel)
+    i1, r1 = both.candidates(direction, goal_vel)
+    c = i0.shape[1] // k
+    assert i1.shape == (n, 2 * c * k)
+    r0, r1 = r0.reshape(n, k, c, 9), r1.reshape(n, k, 2 * c, 9)
+    np.testing.assert_array_equal(i1.reshape(n, k, 2 * c), np.broadcast_to(np.arange(k)[None, :, None], (n, k, 2 * c)))
+    np.testing.assert_array_equal(r1[:, :, :c], r0)
+    np.testing.assert_array_equal(r1[:, :, c:, 1:3], 0.0)
+    np.testing.assert_array_equal(r1[:, :, c:, [0, *range(3, 9)]], r0[..., [0, *range(3, 9)]])
+    assert np.any(r0[..., 1:3] != 0)
+    goal_pos = env.world.state.pos + heading_rotation(direction, env.headings())
+    goal_w = heading_rotation(goal_vel, env.headings())
+    _, cost0 = plain.per_primitive(goal_pos, goal_w)
+    _, cost1 = both.per_primitive(goal_pos, goal_w)
+    assert np.all(cost1 <= cost0 + 1e-6)
+    env.close()
+
+
+def test_a_zero_velocity_scale_adds_candidates_that_stop():
+    """``velocity_scales=(1, 0.5, 0)``: each goal-aimed candidate also comes with zero terminal velocity,
+    the others are unchanged, and no primitive's best cost can rise (the search is over a superset)."""
+    env = _env()
+    env.reset(seed=4)
+    n, k = env.num_uavs, env.library.n_primitives
+    rng = np.random.default_rng(7)
+    direction, goal_vel = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
+    two = PrimitiveMapper(env, obstacle_margin=0.4, neighbour_margin=0.5)
+    three = PrimitiveMapper(env, obstacle_margin=0.4, neighbour_margin=0.5, velocity_scales=(1.0, 0.5, 0.0))
+    _, r2 = two.candidates(direction, goal_vel)
+    _, r3 = three.candidates(direction, goal_vel)
+    r2, r3 = r2.reshape(n, k, -1, 2, 9), r3.reshape(n, k, -1, 3, 9)
+    np.testing.assert_array_equal(r3[..., :2, :], r2)
+    np.testing.assert_array_equal(r3[..., 2, 3:6], 0.0)
+    np.testing.assert_array_equal(r3[..., 2, :3], r2[..., 0, :3])
+    goal_pos = env.world.state.pos + heading_rotation(direction, env.headings())
+    goal_w = heading_rotation(goal_vel, env.headings())
+    assert np.all(three.per_primitive(goal_pos, goal_w)[1] <= two.per_primitive(goal_pos, goal_w)[1] + 1e-6)
+    env.close()
+
+
+def test_search_options_are_checked():
+    env = _env()
+    env.reset(seed=0)
+    for bad in ((), (np.nan,), ((1.0, 0.5),)):
+        with pytest.raises(ValueError, match="velocity_scales"):
+            PrimitiveMapper(env, velocity_scales=bad)
+        with pytest.raises(ValueError, match="velocity_scales"):
+            LocalPlannerController(velocity_scales=bad)
+    ctrl = LocalPlannerController(velocity_scales=(1.0, 0.5, 0.0), centre_candidates=True)
+    ctrl.reset(_info(env))
+    assert ctrl.mapper.centre_candidates and list(ctrl.mapper.velocity_scales) == [1.0, 0.5, 0.0]
+    env.close()

@@ -56,6 +56,11 @@ class PrimitiveMapper:
         coast: in the clearance check, a candidate that ends within ``check_horizon`` continues at its
             terminal velocity instead of holding its endpoint (off for the paper's baselines, whose
             Table I rows were measured without it).
+        centre_candidates: also try every candidate of a primitive with zero angle offsets (along the
+            primitive's own direction), not only aimed at the goal. Why: where the goal lies behind a
+            cylinder, every goal-aimed candidate flies toward it, and the local planner was lost there
+            (paper-high, validation seeds 200-299, ``policies/pretrained/campaign/README.md``). Off by
+            default (every teacher and baseline before the twelfth session).
     """
 
     def __init__(self, env, goal_distance_ratios: Sequence[float] = (1.0, 2.0, 4.0, 8.0),
@@ -63,9 +68,10 @@ class PrimitiveMapper:
                  velocity_weight: float = 0.1,
                  obstacle_margin: Optional[float] = None, neighbour_margin: Optional[float] = None,
                  safety_weight: float = 100.0, check_horizon: float = 1.0, primitives: str = "all",
-                 coast: bool = False) -> None:
+                 coast: bool = False, centre_candidates: bool = False) -> None:
         if primitives not in ("all", "nearest", "neighbours"):
             raise ValueError(f"primitives must be 'all', 'nearest' or 'neighbours', got {primitives!r}")
+        check_velocity_scales(velocity_scales)
         self.primitives = primitives
         self.env = env
         self.library: PrimitiveLibrary = env.library
@@ -80,6 +86,7 @@ class PrimitiveMapper:
         self.obstacle_margin, self.neighbour_margin = obstacle_margin, neighbour_margin
         self.safety_weight, self.check_horizon = float(safety_weight), float(check_horizon)
         self.coast = bool(coast)
+        self.centre_candidates = bool(centre_candidates)
         elev, azim = self.library.angles(np.arange(self.library.n_primitives))
         self._elev, self._azim = elev, azim
 
@@ -95,15 +102,16 @@ class PrimitiveMapper:
         u_d = np.clip((self.goal_distance_ratios[None] * goal_dist[:, None] - self.library.radius)
                       / max(self.bounds.delta_d, 1e-9), -1, 1)  # (N, R)
         u_d = np.concatenate([u_d, np.broadcast_to(self.distance_levels, (n, len(self.distance_levels)))], axis=1)
-        nd, nv = u_d.shape[1], len(self.velocity_scales)
-        refine = np.zeros((n, k, nd, nv, 9))
-        refine[..., 0] = u_d[:, None, :, None]
-        refine[..., 1] = u_el[:, :, None, None]
-        refine[..., 2] = u_az[:, :, None, None]
+        nd, nv, na = u_d.shape[1], len(self.velocity_scales), 2 if self.centre_candidates else 1
+        refine = np.zeros((n, k, na, nd, nv, 9))  # primitive-major: per_primitive reshapes (n, k, -1)
+        refine[..., 0] = u_d[:, None, None, :, None]
+        refine[:, :, 0, ..., 1] = u_el[:, :, None, None]  # angle variant 0 aims at the goal, 1 (if any) keeps 0
+        refine[:, :, 0, ..., 2] = u_az[:, :, None, None]
         vel = goal_vel_h[:, None, None, None, :] * self.velocity_scales[None, None, None, :, None] / self.bounds.max_speed
         norm = np.linalg.norm(vel, axis=-1, keepdims=True)
-        refine[..., 3:6] = vel / np.maximum(norm, 1.0)
-        index = np.broadcast_to(np.arange(k)[None, :, None, None], (n, k, nd, nv))
+        refine[..., 3:6] = (vel / np.maximum(norm, 1.0))[:, :, None]
+        refine = refine.reshape(n, k, na * nd, nv, 9)
+        index = np.broadcast_to(np.arange(k)[None, :, None, None], (n, k, na * nd, nv))
         if self.primitives != "all":
             # angular miss of each cell: how far the offsets had to be clipped
             miss = np.abs((az[:, None] - self._azim[None]) / max(self.bounds.delta_phi, 1e-9) - u_az) \
@@ -205,6 +213,14 @@ class PrimitiveMapper:
             return np.zeros(pts.shape[1:3])
         d = signed_distance(pts.reshape(-1, 3), self.env.world.obstacles, ground=True, cull=m).reshape(pts.shape[:-1])
         return (np.maximum(m - d, 0.0) ** 2).sum(axis=0)
+
+
+def check_velocity_scales(scales: Sequence[float]) -> None:
+    """``ValueError`` unless ``scales`` (multiples of the goal velocity tried as terminal velocity) is a
+    non-empty sequence of finite numbers."""
+    arr = np.asarray(scales, dtype=float) if np.size(scales) else np.zeros(0)
+    if arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)):
+        raise ValueError(f"velocity_scales must be a non-empty sequence of finite numbers, got {scales!r}")
 
 
 def actions_for(agents: Sequence[str], env, index: np.ndarray, refine: np.ndarray) -> ActionDict:

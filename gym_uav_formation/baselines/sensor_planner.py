@@ -30,11 +30,11 @@ of ``self[9:12]``), so no UAV needs to know which slot of the template is its ow
 
 from __future__ import annotations
 
-from typing import Any, Optional
+from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from gym_uav_formation.baselines.common import PrimitiveMapper, target_ahead
+from gym_uav_formation.baselines.common import PrimitiveMapper, check_velocity_scales, target_ahead
 from gym_uav_formation.baselines.fields import clip_norm, neighbour_repulsion
 from gym_uav_formation.baselines.slot_planner import SlotPlannerController
 from gym_uav_formation.planning import heading_rotation
@@ -105,26 +105,38 @@ class SensorPlannerController(SlotPlannerController):
         check_horizon: look-ahead of the clearance test [s].
         behind: see :class:`SensorMapper`.
         open_far_face: see :class:`SensorMapper`.
+        velocity_scales: the terminal velocities tried, as multiples of the goal velocity
+            (:class:`PrimitiveMapper`); a 0 adds candidates that stop.
+        centre_candidates: also try each primitive along its own direction (:class:`PrimitiveMapper`).
         **kwargs: the other keywords of :class:`SlotPlannerController` (so of IAPF, less ``repulsion``
             and ``influence``).
+
+    The defaults of the last two are every teacher's before the twelfth session. With
+    ``velocity_scales=(1.0, 0.5, 0.0)`` and ``centre_candidates=True`` the local planner kept
+    every UAV on the four paper-high validation seeds (of 200-299) where it had lost one
+    (``policies/pretrained/campaign/README.md``).
     """
 
     name = "sensor-planner"
 
     def __init__(self, obstacle_margin: float = 0.4, check_horizon: float = 2.0, behind: Optional[float] = 0.3,
-                 open_far_face: bool = True, **kwargs: Any) -> None:
+                 open_far_face: bool = True, velocity_scales: Sequence[float] = (1.0, 0.5),
+                 centre_candidates: bool = False, **kwargs: Any) -> None:
         super().__init__(obstacle_margin=None, **kwargs)  # the map's margin: this planner reads no map
         if not (np.isfinite(check_horizon) and check_horizon > 0):
             raise ValueError(f"check_horizon must be > 0 s, got {check_horizon!r}")
         _check_sensor_args(obstacle_margin, behind)
+        check_velocity_scales(velocity_scales)
         self.sensor_kwargs = dict(sensor_margin=obstacle_margin, behind=behind, open_far_face=open_far_face)
+        self.search_kwargs = dict(velocity_scales=tuple(float(v) for v in velocity_scales),
+                                  centre_candidates=bool(centre_candidates))
         self.check_horizon = float(check_horizon)
 
     def _make_mapper(self) -> SensorMapper:
         if self.env.sensor is None:
             raise ValueError(f"{type(self).__name__} needs the voxel sensor (sensing is None in this env)")
         return SensorMapper(self.env, neighbour_margin=self.neighbour_margin, primitives=self.primitives,
-                            check_horizon=self.check_horizon, coast=True, **self.sensor_kwargs)
+                            check_horizon=self.check_horizon, coast=True, **self.sensor_kwargs, **self.search_kwargs)
 
     def _prepare(self, observations: dict) -> None:
         super()._prepare(observations)
