@@ -112,8 +112,9 @@ class SensorPlannerController(SlotPlannerController):
             and ``influence``).
 
     The defaults of the last two are every teacher's before the twelfth session. With
-    ``velocity_scales=(1.0, 0.5, 0.0)`` and ``centre_candidates=True`` the local planner kept
-    every UAV on the four paper-high validation seeds (of 200-299) where it had lost one
+    ``velocity_scales=(1.0, 0.5, 0.0)`` and ``centre_candidates=True``, the local planner lost
+    none of 1500 validation UAVs (paper-medium 200-299, paper-high 200-349, full physics), where the
+    defaults lost 4 of 1200 (paper-high 200-299), and its search is three times larger
     (``policies/pretrained/campaign/README.md``).
     """
 
