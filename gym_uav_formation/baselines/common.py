@@ -218,8 +218,11 @@ class PrimitiveMapper:
 def check_velocity_scales(scales: Sequence[float]) -> None:
     """``ValueError`` unless ``scales`` (multiples of the goal velocity tried as terminal velocity) is a
     non-empty sequence of finite numbers."""
-    arr = np.asarray(scales, dtype=float) if np.size(scales) else np.zeros(0)
-    if arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)):
+    try:
+        arr = np.asarray(scales, dtype=float)
+    except (TypeError, ValueError):  # ragged or not numbers: numpy's own message would not name the argument
+        arr = None
+    if arr is None or arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)):
         raise ValueError(f"velocity_scales must be a non-empty sequence of finite numbers, got {scales!r}")
 
 
