@@ -42,8 +42,9 @@ from gym_uav_formation.baselines import (IAPFController, LocalPlannerController,
                                          SlotPlannerController, VRBController)
 from gym_uav_formation.baselines.common import check_velocity_scales
 from gym_uav_formation.rewards import RewardConfig
-from policies.controllers import PolicyController
-from policies.imitation import LOSSES, LR_SCHEDULES, SOFT_LOSSES, Dataset, RefinementNoise, behaviour_clone, collect
+from policies.controllers import PolicyController, load_policy
+from policies.imitation import (LOSSES, LR_SCHEDULES, SOFT_LOSSES, Dataset, Excursions, RefinementNoise, RelabelFar,
+                                behaviour_clone, collect)
 from policies.mappo import MAPPO
 from policies.vec_env import make_formation_vec_env
 
@@ -63,6 +64,8 @@ class Config:
     expert_neighbour_margin: float = 0.5
     expert_repulsion: float = 1.5  # IAPF's obstacle repulsion gain [m^3/s] (IAPFController.repulsion; the baseline's default 1.5)
     expert_scale_gain: float = 0.0  # local-planner's size term [1/s] (LocalPlannerController.scale_gain; 0: the size is free)
+    expert_tether_gain: float = 0.0  # local-planner's pull toward the target beyond its tether radius [1/s] (LocalPlannerController.tether_gain; 0: none)
+    expert_tether_margin: float = 2.0  # local-planner's tether slack beyond the template's largest slot radius [m]
     expert_velocity_scales: str = "1.0,0.5"  # sensor- and local-planner: terminal velocities tried, as multiples of the goal's (a 0 adds stops)
     expert_centre_candidates: bool = False  # sensor- and local-planner: also try each primitive along its own direction (PrimitiveMapper)
     episodes: int = 12  # per round
@@ -85,6 +88,8 @@ class Config:
     data: str = ""  # start from the samples of this file (an earlier run's <out>/dataset.npz), or of a comma list of them: DAgger aggregates across runs
     voxel_preset: str = "paper"  # voxel front end of a fresh policy (policies.features.VOXEL_PRESETS), as train_mappo.py
     student_shield: bool = False  # fly the student behind its collision shield (as it is deployed)
+    student_excursions: float = 0.0  # probability per UAV per episode that the flown student is sent up and ahead of its slot for a while (policies.imitation.Excursions); 0: never
+    relabel_far: float = 0.0  # m; > 0: the expert labels only UAVs farther than this from the estimated target, the --init policy's own decisions the rest (policies.imitation.RelabelFar; needs --init and a hard-label loss)
     student_refine_noise: float = 0.0  # std of Gaussian noise on the flown student's refinements ([-1, 1] units; policies.imitation.RefinementNoise, DART); 0: none
     tensorboard: str = ""  # also log the cloning fits to this TensorBoard directory (SB3's logger)
     progress: bool = False  # a progress bar over the cloning epochs
@@ -119,6 +124,19 @@ def parse() -> Config:
         ap.error("--expert-scale-gain is a gain of the local-planner expert")
     if not (np.isfinite(cfg.expert_scale_gain) and cfg.expert_scale_gain >= 0):
         ap.error("--expert-scale-gain must be finite and >= 0")
+    tether = (cfg.expert_tether_gain, cfg.expert_tether_margin)
+    if cfg.expert != "local-planner" and tether != (Config.expert_tether_gain, Config.expert_tether_margin):
+        ap.error("--expert-tether-gain and --expert-tether-margin are options of the local-planner expert")
+    if not all(np.isfinite(v) and v >= 0 for v in tether):
+        ap.error("--expert-tether-gain and --expert-tether-margin must be finite and >= 0")
+    if not (0.0 <= cfg.student_excursions <= 1.0):
+        ap.error("--student-excursions is a probability in [0, 1]")
+    if not (np.isfinite(cfg.relabel_far) and cfg.relabel_far >= 0):
+        ap.error("--relabel-far must be finite and >= 0 m")
+    if cfg.relabel_far > 0 and not cfg.init:
+        ap.error("--relabel-far labels the near UAVs with the --init policy's decisions: give --init")
+    if cfg.relabel_far > 0 and cfg.bc_loss in SOFT_LOSSES:
+        ap.error(f"--relabel-far makes hard labels: use --bc-loss nll or ce-mse, not {cfg.bc_loss}")
     search = (cfg.expert_velocity_scales, cfg.expert_centre_candidates)
     if cfg.expert not in SENSOR_EXPERTS and search != (Config.expert_velocity_scales, Config.expert_centre_candidates):
         ap.error(f"--expert-velocity-scales and --expert-centre-candidates are options of {' and '.join(SENSOR_EXPERTS)}")
@@ -180,11 +198,15 @@ def main(cfg: Config) -> Path:
     t0 = time.time()
     first_student_round = 0 if cfg.init else 1
     gains = {"iapf": dict(repulsion=cfg.expert_repulsion),
-             "local-planner": dict(scale_gain=cfg.expert_scale_gain)}.get(cfg.expert, {})
+             "local-planner": dict(scale_gain=cfg.expert_scale_gain, tether_gain=cfg.expert_tether_gain,
+                                   tether_margin=cfg.expert_tether_margin)}.get(cfg.expert, {})
     if cfg.expert in SENSOR_EXPERTS:
         gains.update(velocity_scales=velocity_scales(cfg), centre_candidates=cfg.expert_centre_candidates)
     expert = functools.partial(EXPERTS[cfg.expert], obstacle_margin=cfg.expert_obstacle_margin,
                                neighbour_margin=cfg.expert_neighbour_margin, **gains)
+    if cfg.relabel_far > 0:  # the near UAVs keep the --init policy's decisions, whatever the fits do
+        teacher = expert
+        expert = lambda: RelabelFar(teacher(), load_policy(cfg.init), cfg.relabel_far)  # noqa: E731
     names = scenarios(cfg)
     for rnd in range(cfg.rounds):
         seeds = range(cfg.seed + rnd * cfg.episodes, cfg.seed + (rnd + 1) * cfg.episodes)
@@ -192,6 +214,8 @@ def main(cfg: Config) -> Path:
         student = None if rnd < first_student_round else PolicyController(model.policy, shield=cfg.student_shield)
         if student is not None and cfg.student_refine_noise > 0:
             student = RefinementNoise(student, cfg.student_refine_noise, seed=cfg.seed + rnd)
+        if student is not None and cfg.student_excursions > 0:
+            student = Excursions(student, cfg.student_excursions, seed=cfg.seed + rnd)
 
         def progress(seed: int, metrics: dict) -> None:
             keys = ("tracking_error_m", "collision_rate_pct", "formation_error_pct")

@@ -14,6 +14,9 @@ observation (voxels, graph, self state), so what it learns is the mapping from s
   discounted returns through ValueNorm, so PPO fine-tuning starts from a sensible critic.
 - :class:`RefinementNoise` flies a student with Gaussian noise on its refinement (DART, Laskey et
   al. 2017): the states its refinement errors lead to, labelled by the expert.
+- :class:`Excursions` sends a flown UAV off its slot, up and ahead, now and then; :class:`RelabelFar`
+  labels with the expert only the UAVs far from the target, and with the student's own decision
+  elsewhere.
 - With ``collect(..., soft_labels=True)`` every sample also carries the expert's best refinement
   and cost for *every* primitive and the observation's primitive mask (:data:`SOFT_KEYS`), which
   the losses ``"soft"`` and ``"safe-ce-mse"`` of :func:`behaviour_clone` use.
@@ -162,6 +165,100 @@ class RefinementNoise:
             noisy = np.clip(u.astype(np.float64) + self.std * self._rng.standard_normal(u.shape), -1.0, 1.0)
             out[a] = {**actions[a], "refine": noisy.astype(u.dtype)}
         return {a: out[a] for a in actions}
+
+
+class Excursions:
+    """An ``act``-protocol controller that now and then sends one of its UAVs off its slot, up and ahead.
+
+    The students' strays (the campaign's eighteenth session) climb around a cylinder, overshoot
+    and then fly on ahead of the swarm until they leave the field; neither they nor the local
+    planner turn back. Such states are rare in any flight, so the data has almost none. Here each
+    UAV, with probability ``probability`` per episode, flies an excursion: for ``duration``
+    decisions (drawn uniformly from the given range, from a start drawn uniformly from ``start``)
+    its action is the wrapped controller's with the primitive moved to the top elevation row when
+    the observation's ``primitive_mask`` allows it, and the refinement's terminal velocity set to
+    ``speed`` m/s forward and ``climb`` m/s up (heading frame; ``[-1, 1]`` units of ``max_speed``).
+    Afterwards the wrapped controller flies on from wherever the UAV got to, and :func:`collect`
+    labels every state on the way. As :class:`RefinementNoise`, the draws are reseeded at every
+    :meth:`reset` from ``seed`` and the episode's seed.
+    """
+
+    def __init__(self, controller: Any, probability: float, start: tuple[int, int] = (10, 150),
+                 duration: tuple[int, int] = (8, 20), speed: float = 2.6, climb: float = 0.4,
+                 max_speed: float = 7.5, n_elevation: int = 3, seed: int = 0) -> None:
+        if not (0.0 <= probability <= 1.0):
+            raise ValueError(f"the excursion probability must be in [0, 1], got {probability!r}")
+        for name, (lo, hi) in (("start", start), ("duration", duration)):
+            if not (0 <= int(lo) <= int(hi)):
+                raise ValueError(f"the excursion {name} must be a range 0 <= lo <= hi, got {(lo, hi)!r}")
+        if not (np.hypot(speed, climb) <= max_speed and max_speed > 0):
+            raise ValueError(f"the excursion velocity ({speed}, {climb}) m/s must be within max_speed {max_speed}")
+        self.controller, self.probability, self.seed = controller, float(probability), int(seed)
+        self.start, self.duration = (int(start[0]), int(start[1])), (int(duration[0]), int(duration[1]))
+        self.velocity = np.array([speed, 0.0, climb]) / max_speed
+        self.n_elevation = int(n_elevation)
+        self.windows: dict[str, tuple[int, int]] = {}
+        self._step = 0
+
+    def reset(self, env_info: Optional[dict] = None) -> None:
+        self.controller.reset(env_info)
+        info = env_info or {}
+        episode = info.get("seed")
+        rng = np.random.default_rng([self.seed] + ([] if episode is None else [int(episode)]))
+        self.windows = {}
+        for a in sorted(info.get("agents", [])):
+            fly, t0, k = rng.random() < self.probability, rng.integers(self.start[0], self.start[1] + 1), \
+                rng.integers(self.duration[0], self.duration[1] + 1)
+            if fly:
+                self.windows[a] = (int(t0), int(t0 + k))
+        self._step = 0
+
+    def act(self, observations: dict) -> dict:
+        actions = self.controller.act(observations)
+        t, self._step = self._step, self._step + 1
+        out = dict(actions)
+        for a, (t0, t1) in self.windows.items():
+            if a not in actions or not (t0 <= t < t1):
+                continue
+            k = int(actions[a]["primitive"])
+            up = (k // self.n_elevation) * self.n_elevation + self.n_elevation - 1
+            mask = observations[a].get("primitive_mask")
+            if mask is None or mask[up]:
+                k = up
+            u = np.asarray(actions[a]["refine"], dtype=np.float32).copy()
+            u[3:6] = self.velocity
+            out[a] = {"primitive": k, "refine": u}
+        return out
+
+
+class RelabelFar:
+    """An expert for :func:`collect` that labels only the UAVs far from the estimated target.
+
+    A UAV whose ``obs["self"][3:6]`` (estimated target minus its position) is longer than
+    ``radius`` gets ``expert``'s action; every other UAV gets ``reference``'s (the student's own
+    deterministic decision). A fit on such labels changes the student where the expert is wanted,
+    a stray far from the swarm, and asks elsewhere only for what the student already does: every
+    DAgger fit of the campaign so far lost ground near the obstacles it had learnt.
+    """
+
+    def __init__(self, expert: Any, reference: Any, radius: float) -> None:
+        if not (np.isfinite(radius) and radius > 0):
+            raise ValueError(f"the relabelling radius must be finite and > 0 m, got {radius!r}")
+        self.expert, self.reference, self.radius = expert, reference, float(radius)
+        self.relabelled = 0
+
+    def reset(self, env_info: Optional[dict] = None) -> None:
+        self.expert.reset(env_info)
+        self.reference.reset(env_info)
+
+    def act(self, observations: dict) -> dict:
+        out = self.reference.act(observations)
+        far = [a for a, o in observations.items() if np.linalg.norm(np.asarray(o["self"][3:6], dtype=np.float64)) > self.radius]
+        if far:
+            labels = self.expert.act(observations)  # the expert plans every UAV at once
+            out = {**out, **{a: labels[a] for a in far}}
+            self.relabelled += len(far)
+        return {a: out[a] for a in observations}
 
 
 def collect(env_kwargs: dict, expert_factory: Callable[[], Any], seeds: Sequence[int], *,

@@ -10,7 +10,7 @@ pytest.importorskip("stable_baselines3")
 
 from gym_uav_formation.baselines import IAPFController  # noqa: E402
 from policies.controllers import PolicyController  # noqa: E402
-from policies.imitation import Dataset, RefinementNoise, behaviour_clone, collect  # noqa: E402
+from policies.imitation import Dataset, Excursions, RefinementNoise, RelabelFar, behaviour_clone, collect  # noqa: E402
 from policies.mappo import MAPPO  # noqa: E402
 from policies.vec_env import make_formation_vec_env  # noqa: E402
 
@@ -156,3 +156,58 @@ def test_cosine_schedule_anneals_each_fit_to_zero(model):
         assert all(torch.equal(before[k], v) for k, v in policy.state_dict().items())
     finally:
         policy.load_state_dict(saved)
+
+
+def test_excursions_fly_their_windows_only_and_replay_per_episode():
+    agents = [f"uav_{i}" for i in range(50)]
+    exc = Excursions(_Fixed(np.full(9, 0.1)), probability=0.5, start=(2, 4), duration=(3, 5), speed=3.0, climb=0.75,
+                     max_speed=7.5, seed=1)
+    exc.reset({"seed": 8, "agents": agents})
+    windows = dict(exc.windows)
+    assert 10 < len(windows) < 40  # about half of the 50 (binomial: 25 +- 3.5)
+    assert all(2 <= t0 <= 4 and 3 <= t1 - t0 <= 5 for t0, t1 in windows.values())
+    allowed = np.ones(15, np.int8)
+    allowed[8] = 0  # the top row above primitive 7 is masked for uav_1 only
+    obs = {a: {"primitive_mask": (allowed if a == "uav_1" else np.ones(15, np.int8))} for a in agents}
+    for t in range(10):
+        acts = exc.act(obs)
+        assert list(acts) == agents
+        for a in agents:
+            on = a in windows and windows[a][0] <= t < windows[a][1]
+            u = acts[a]["refine"]
+            if on:
+                assert acts[a]["primitive"] == (7 if a == "uav_1" else 8)  # 7 = (2, 1): its top row is 8
+                np.testing.assert_allclose(u[3:6], [0.4, 0.0, 0.1], rtol=1e-6)
+                np.testing.assert_allclose(u[[0, 1, 2, 6, 7, 8]], 0.1, rtol=1e-6)
+            else:
+                assert acts[a]["primitive"] == 7 and np.allclose(u, 0.1)
+    exc.reset({"seed": 8, "agents": list(reversed(agents))})
+    assert exc.windows == windows  # the same episode seed, the same windows, whatever the agents' order
+    exc.reset({"seed": 9, "agents": agents})
+    assert exc.windows != windows
+    for bad in (dict(probability=1.5), dict(duration=(5, 3)), dict(speed=8.0)):
+        with pytest.raises(ValueError, match="excursion"):
+            Excursions(_Fixed(np.zeros(9)), **{"probability": 0.1, **bad})
+
+
+def test_relabel_far_takes_the_expert_only_beyond_its_radius():
+    class Expert(_Fixed):
+        def act(self, observations):
+            return {a: {"primitive": 3, "refine": np.full(9, -0.5, np.float32)} for a in observations}
+
+    expert, reference = Expert(np.zeros(9)), _Fixed(np.full(9, 0.2))
+    labeller = RelabelFar(expert, reference, radius=5.0)
+    labeller.reset({})
+    assert expert.resets == reference.resets == 1
+    own = np.zeros(36, np.float32)
+    obs = {"uav_0": {"self": own}, "uav_1": {"self": own.copy()}, "uav_2": {"self": own.copy()}}
+    obs["uav_1"]["self"][3:6] = [-4.0, -3.1, 0.0]  # 5.08 m from the target: far
+    obs["uav_2"]["self"][3:6] = [3.0, 0.0, 3.9]  # 4.92 m: near
+    labels = labeller.act(obs)
+    assert list(labels) == list(obs)
+    assert labels["uav_1"]["primitive"] == 3 and np.allclose(labels["uav_1"]["refine"], -0.5)
+    for a in ("uav_0", "uav_2"):
+        assert labels[a]["primitive"] == 7 and np.allclose(labels[a]["refine"], 0.2)
+    assert labeller.relabelled == 1
+    with pytest.raises(ValueError, match="radius"):
+        RelabelFar(expert, reference, radius=0.0)

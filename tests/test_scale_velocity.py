@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gym_uav_formation.baselines.sensor_planner import LocalPlannerController, scale_velocity
+from gym_uav_formation.baselines.sensor_planner import LocalPlannerController, scale_velocity, tether_velocity
 from gym_uav_formation.formation.laplacian import formation_error_and_gradient
 
 RNG = np.random.default_rng(7)
@@ -50,3 +50,27 @@ def test_scale_gain_is_checked():
         LocalPlannerController(scale_gain=-0.1)
     with pytest.raises(ValueError, match="scale_gain"):
         LocalPlannerController(scale_gain=float("nan"))
+
+
+def test_the_tether_pulls_only_beyond_its_radius():
+    """A UAV farther than ``radius`` from the target is pulled straight at it, at ``gain`` times the
+    excess distance; the others, and the dead, feel nothing."""
+    target = np.array([50.0, 1.0, 1.5])
+    offsets = np.array([[1.0, 0, 0], [0, -3.9, 0], [10.0, 6.0, 3.0], [0, 0, -5.0], [-20.0, 0, 0], [8.0, 0, 0]])
+    pos = target - offsets  # offsets: target minus position, as obs["self"][3:6] (before the heading rotation)
+    live = np.array([1, 1, 1, 1, 1, 0], bool)
+    vel = tether_velocity(pos, live, target, radius=4.0, gain=0.5)
+    np.testing.assert_array_equal(vel[[0, 1, 5]], 0.0)  # inside the radius, or dead
+    for i in (2, 3, 4):
+        d = np.linalg.norm(offsets[i])
+        np.testing.assert_allclose(vel[i], 0.5 * (d - 4.0) * offsets[i] / d, rtol=1e-12)
+    # a step along it closes the distance at the gain's rate (finite difference)
+    dt = 1e-6
+    rate = (np.linalg.norm(target - (pos[2] + dt * vel[2])) - np.linalg.norm(offsets[2])) / dt
+    assert rate == pytest.approx(-0.5 * (np.linalg.norm(offsets[2]) - 4.0), rel=1e-5)
+
+
+def test_tether_arguments_are_checked():
+    for bad in (dict(tether_gain=-1.0), dict(tether_gain=float("inf")), dict(tether_margin=-0.5)):
+        with pytest.raises(ValueError, match="tether"):
+            LocalPlannerController(**bad)

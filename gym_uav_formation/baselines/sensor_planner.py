@@ -168,6 +168,21 @@ def scale_velocity(pos: np.ndarray, live: np.ndarray, template: np.ndarray, gain
     return out
 
 
+def tether_velocity(pos: np.ndarray, live: np.ndarray, target: np.ndarray, radius: float, gain: float) -> np.ndarray:
+    """(N, 3) velocity [m/s] toward ``target`` for live UAVs farther from it than ``radius`` [m].
+
+    ``gain * (d_i - radius) * (target - p_i) / d_i`` where ``d_i = ||target - p_i|| > radius``, zero
+    inside the radius and for dead UAVs: a UAV at its slot feels nothing, one that has strayed is
+    pulled back in proportion to how far beyond the radius it is.
+    """
+    out = np.zeros_like(pos, dtype=np.float64)
+    rel = np.asarray(target, dtype=np.float64)[None, :] - pos
+    dist = np.linalg.norm(rel, axis=1)
+    far = live & (dist > radius)
+    out[far] = gain * ((dist[far] - radius) / dist[far])[:, None] * rel[far]
+    return out
+
+
 def _rms_radius(rel: np.ndarray) -> float:
     """RMS norm of the rows of ``rel`` (positions about their centroid)."""
     return float(np.sqrt(np.mean(np.sum(rel * rel, axis=1))))
@@ -192,21 +207,34 @@ class LocalPlannerController(SensorPlannerController):
     the radius is computable from ``nodes`` (every live UAV's relative position), so this term, too,
     needs no slot identity.
 
+    Nor does anything hold one UAV near the others: the Laplacian gradient of a UAV 10 m out is
+    about 0.01 1/m, so a UAV that climbs around a cylinder and overshoots flies on at the target's
+    velocity and leaves the field (the strays of the campaign's eighteenth session).
+    ``tether_gain`` adds :func:`tether_velocity`, a pull toward the estimated target for a UAV
+    farther from it than the template's largest slot radius plus ``tether_margin``. The UAV's offset
+    from the estimated target is ``obs["self"][3:6]``, so this term needs no slot identity either.
+
     Args:
         shape_gain: gain on the formation-error gradient [m^2/s] (the gradient is in 1/m).
         scale_gain: gain of the size term [1/s]; 0 (the default, and every teacher before the ninth
             session) leaves the size free.
+        tether_gain: gain of the tether [1/s]; 0 (the default, and every teacher before the
+            eighteenth session) leaves a stray UAV free.
+        tether_margin: slack of the tether beyond the template's largest slot radius [m].
         **kwargs: the keywords of :class:`SensorPlannerController`.
     """
 
     name = "local-planner"
 
-    def __init__(self, shape_gain: float = 20.0, scale_gain: float = 0.0, **kwargs: Any) -> None:
+    def __init__(self, shape_gain: float = 20.0, scale_gain: float = 0.0, tether_gain: float = 0.0,
+                 tether_margin: float = 2.0, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        for name, v in (("shape_gain", shape_gain), ("scale_gain", scale_gain)):
+        for name, v in (("shape_gain", shape_gain), ("scale_gain", scale_gain), ("tether_gain", tether_gain),
+                        ("tether_margin", tether_margin)):
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
         self.shape_gain, self.scale_gain = float(shape_gain), float(scale_gain)
+        self.tether_gain, self.tether_margin = float(tether_gain), float(tether_margin)
 
     def command(self) -> tuple[np.ndarray, np.ndarray]:
         """World-frame goal positions and velocities (N, 3) one decision ahead."""
@@ -218,6 +246,9 @@ class LocalPlannerController(SensorPlannerController):
         vel = est_v + self.attraction * (target - centroid - est_v * dt) - self.shape_gain * grad
         if self.scale_gain > 0:
             vel = vel + scale_velocity(s.pos, live, template, self.scale_gain)
+        if self.tether_gain > 0:
+            radius = float(np.linalg.norm(template - template.mean(axis=0), axis=1).max()) + self.tether_margin
+            vel = vel + tether_velocity(s.pos, live, target, radius, self.tether_gain)
         vel = vel + neighbour_repulsion(s.pos, live, self.safe_distance, self.neighbour_gain)
         vel = clip_norm(vel, self.max_speed)
         return s.pos + vel * dt, vel
