@@ -33,6 +33,7 @@ import numpy as np
 import torch
 
 from gym_uav_formation.envs import FormationTrackingEnv
+from gym_uav_formation.planning.primitives import PrimitiveLibrary
 from policies.distribution import allowed_primitives
 
 OBS_KEYS = ("self", "voxels", "nodes", "edges", "mask")
@@ -178,6 +179,7 @@ class Excursions:
     its action is the wrapped controller's with the primitive moved to the top elevation row when
     the observation's ``primitive_mask`` allows it, and the refinement's terminal velocity set to
     ``speed`` m/s forward and ``climb`` m/s up (heading frame; ``[-1, 1]`` units of ``max_speed``).
+    ``library`` is the env's primitive grid, which says where the top elevation row is.
     Afterwards the wrapped controller flies on from wherever the UAV got to, and :func:`collect`
     labels every state on the way. As :class:`RefinementNoise`, the draws are reseeded at every
     :meth:`reset` from ``seed`` and the episode's seed.
@@ -185,7 +187,7 @@ class Excursions:
 
     def __init__(self, controller: Any, probability: float, start: tuple[int, int] = (10, 150),
                  duration: tuple[int, int] = (8, 20), speed: float = 2.6, climb: float = 0.4,
-                 max_speed: float = 7.5, n_elevation: int = 3, seed: int = 0) -> None:
+                 max_speed: float = 7.5, library: PrimitiveLibrary = PrimitiveLibrary(), seed: int = 0) -> None:
         if not (0.0 <= probability <= 1.0):
             raise ValueError(f"the excursion probability must be in [0, 1], got {probability!r}")
         for name, (lo, hi) in (("start", start), ("duration", duration)):
@@ -196,7 +198,7 @@ class Excursions:
         self.controller, self.probability, self.seed = controller, float(probability), int(seed)
         self.start, self.duration = (int(start[0]), int(start[1])), (int(duration[0]), int(duration[1]))
         self.velocity = np.array([speed, 0.0, climb]) / max_speed
-        self.n_elevation = int(n_elevation)
+        self.library = library
         self.windows: dict[str, tuple[int, int]] = {}
         self._step = 0
 
@@ -221,7 +223,8 @@ class Excursions:
             if a not in actions or not (t0 <= t < t1):
                 continue
             k = int(actions[a]["primitive"])
-            up = (k // self.n_elevation) * self.n_elevation + self.n_elevation - 1
+            m_phi, _ = self.library.grid_of(k)
+            up = int(self.library.index_of(m_phi[0], self.library.n_elevation - 1))
             mask = observations[a].get("primitive_mask")
             if mask is None or mask[up]:
                 k = up
