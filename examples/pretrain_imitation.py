@@ -75,8 +75,8 @@ class Config:
     batch_size: int = 256
     learning_rate: float = 3e-4
     lr_schedule: str = "constant"  # or "cosine": each round's fit anneals the learning rate to 0 (policies.imitation.behaviour_clone)
-    bc_loss: str = "nll"  # or "ce-mse": the primitive's cross-entropy + refine_weight x the refinement mean's squared error; "soft" and "safe-ce-mse" use every primitive's expert cost (policies.imitation.behaviour_clone)
-    refine_weight: float = 10.0  # of "ce-mse", "soft" and "safe-ce-mse" (policies.imitation.behaviour_clone)
+    bc_loss: str = "nll"  # or "ce-mse": the primitive's cross-entropy + refine_weight x the refinement mean's squared error; "masked-ce-mse": the same on the masked distribution; "soft" and "safe-ce-mse" use every primitive's expert cost (policies.imitation.behaviour_clone)
+    refine_weight: float = 10.0  # of "ce-mse", "masked-ce-mse", "soft" and "safe-ce-mse" (policies.imitation.behaviour_clone)
     soft_temperature: float = 1e-3  # of "soft": the primitive target is softmax(-(cost - min cost) / T) over the allowed primitives [cost units, m^2]
     unsafe_weight: float = 5.0  # of "safe-ce-mse": weight of the student's probability on the primitives the expert scores unsafe
     unsafe_gap: float = 1.0  # of "safe-ce-mse": unsafe = expert cost more than this above the best allowed primitive's
@@ -136,7 +136,7 @@ def parse() -> Config:
     if cfg.relabel_far > 0 and not cfg.init:
         ap.error("--relabel-far labels the near UAVs with the --init policy's decisions: give --init")
     if cfg.relabel_far > 0 and cfg.bc_loss in SOFT_LOSSES:
-        ap.error(f"--relabel-far makes hard labels: use --bc-loss nll or ce-mse, not {cfg.bc_loss}")
+        ap.error(f"--relabel-far makes hard labels: use --bc-loss nll, ce-mse or masked-ce-mse, not {cfg.bc_loss}")
     search = (cfg.expert_velocity_scales, cfg.expert_centre_candidates)
     if cfg.expert not in SENSOR_EXPERTS and search != (Config.expert_velocity_scales, Config.expert_centre_candidates):
         ap.error(f"--expert-velocity-scales and --expert-centre-candidates are options of {' and '.join(SENSOR_EXPERTS)}")
@@ -262,7 +262,18 @@ def fit(model: MAPPO, data: Dataset, cfg: Config, rnd: int, log_epoch) -> list[d
                            learning_rate=cfg.learning_rate, seed=cfg.seed + rnd, loss=cfg.bc_loss,
                            refine_weight=cfg.refine_weight, soft_temperature=cfg.soft_temperature,
                            unsafe_weight=cfg.unsafe_weight, unsafe_gap=cfg.unsafe_gap, lr_schedule=cfg.lr_schedule,
-                           log=log_epoch)
+                           mask_kwargs=mask_kwargs(cfg) if cfg.bc_loss == "masked-ce-mse" else None, log=log_epoch)
+
+
+def mask_kwargs(cfg: Config) -> dict:
+    """The env's :attr:`~FormationTrackingEnv.mask_kwargs` (``--bc-loss masked-ce-mse`` recomputes the samples' masks with them)."""
+    from gym_uav_formation.envs import FormationTrackingEnv
+
+    env = FormationTrackingEnv(**env_kwargs(cfg))
+    try:
+        return env.mask_kwargs
+    finally:
+        env.close()
 
 
 def write_curve(log: list[dict], out: Path) -> None:

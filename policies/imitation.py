@@ -338,7 +338,7 @@ def collect(env_kwargs: dict, expert_factory: Callable[[], Any], seeds: Sequence
     return data
 
 
-LOSSES = ("nll", "ce-mse", "soft", "safe-ce-mse")
+LOSSES = ("nll", "ce-mse", "masked-ce-mse", "soft", "safe-ce-mse")
 SOFT_LOSSES = ("soft", "safe-ce-mse")
 """The losses that need the soft labels of :data:`SOFT_KEYS`."""
 LR_SCHEDULES = ("constant", "cosine")
@@ -358,6 +358,26 @@ def _soft_targets(arrays: dict[str, np.ndarray], idx: np.ndarray,
     return target, allowed.float(), torch.as_tensor(arrays["refine_all"][idx], dtype=torch.float32), cost
 
 
+def primitive_masks(arrays: dict[str, np.ndarray], mask_kwargs: dict, batch: int = 2048) -> np.ndarray:
+    """(n, K) int8: the primitive mask of every stored sample, recomputed from its observation.
+
+    ``mask_kwargs`` are the env's (:attr:`FormationTrackingEnv.mask_kwargs`). The stored voxels are
+    the uint8 ones (1/255 steps), so a mask may differ from the one the sample flew with where a
+    clearance was within quantisation of zero. About 0.25 ms per sample here.
+    """
+    from gym_uav_formation.action_mask import primitive_mask
+
+    n = len(arrays["actions"])
+    return np.concatenate([primitive_mask(arrays["self"][i:i + batch, :3], arrays["voxels"][i:i + batch] / 255.0,
+                                          arrays["nodes"][i:i + batch], arrays["mask"][i:i + batch], **mask_kwargs)
+                           for i in range(0, n, batch)])
+
+
+def dist_index(actions: torch.Tensor, n_primitives: int) -> torch.Tensor:
+    """The primitive column of flat actions as indices, as the distribution reads it (rounded, clipped)."""
+    return actions[:, 0].round().clamp(0, n_primitives - 1).long()
+
+
 def _batch(arrays: dict[str, np.ndarray], idx: np.ndarray) -> dict[str, torch.Tensor]:
     out = {k: torch.as_tensor(arrays[k][idx], dtype=torch.float32) for k in OBS_KEYS + ("state",)}
     out["voxels"] = out["voxels"] / 255.0
@@ -368,7 +388,7 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
                     learning_rate: float = 3e-4, value_coef: float = 0.5, fit_value: bool = True, seed: int = 0,
                     loss: str = "nll", refine_weight: float = 10.0, soft_temperature: float = 1e-3,
                     unsafe_weight: float = 5.0, unsafe_gap: float = 1.0, lr_schedule: str = "constant",
-                    log: Optional[Callable[[int, dict], None]] = None) -> list[dict]:
+                    mask_kwargs: Optional[dict] = None, log: Optional[Callable[[int, dict], None]] = None) -> list[dict]:
     """Fit ``policy`` (a :class:`~policies.policy.GraphMAPPOPolicy`) to the expert actions in ``data``.
 
     ``loss="nll"`` minimises ``-log pi(a | o)`` (primitive and refinement). ``loss="ce-mse"``
@@ -398,6 +418,18 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
     the ambiguous, safe majority of samples outweighs these few. With ``unsafe_weight=5`` one epoch
     halved that rate on those samples (``policies/pretrained/campaign/README.md``).
 
+    ``loss="masked-ce-mse"`` is ``"ce-mse"`` on the *masked* distribution: the cross-entropy is over
+    the primitives the sample's mask allows, with the label's own primitive always among them (a
+    label the mask forbids would have infinite cross-entropy: 2.3 % of the eighteenth session's
+    samples, 11 % of its teacher's labels beyond 8 m), and the primitive accuracy compares the
+    masked choice. The mask is the dataset's ``primitive_mask``
+    where it has one (soft labels), else it is recomputed from the stored observations with
+    ``mask_kwargs`` (:func:`primitive_masks`; the env's :attr:`~FormationTrackingEnv.mask_kwargs`).
+    Why: ``"ce-mse"`` fits the unmasked distribution. The campaign's students pick the label among
+    the allowed primitives on 99.9 % of their own near-obstacle samples, but their unmasked favourite
+    is the label on only 91 %, so a hard-label fit changed the network on the other 9 % for nothing
+    deployment sees (``policies/pretrained/campaign/README.md``, the nineteenth session).
+
     With ``fit_value``, each loss adds ``value_coef`` times the MSE of the value head on
     ValueNorm-normalized returns. Returns per-epoch means of the losses and the primitive accuracy
     of the deterministic action, and ``lr``, the learning rate at the epoch's end.
@@ -422,6 +454,14 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
         raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {lr_schedule!r}")
     if safe and not (np.isfinite(unsafe_weight) and unsafe_weight >= 0 and np.isfinite(unsafe_gap) and unsafe_gap > 0):
         raise ValueError(f"unsafe_weight must be >= 0 and unsafe_gap > 0, got {unsafe_weight!r} and {unsafe_gap!r}")
+    masks = None
+    if loss == "masked-ce-mse":
+        if "primitive_mask" in arrays:
+            masks = np.asarray(arrays["primitive_mask"])
+        elif mask_kwargs is None:
+            raise ValueError("loss='masked-ce-mse' needs mask_kwargs (the env's mask_kwargs) for a dataset without primitive_mask")
+        else:
+            masks = primitive_masks(arrays, mask_kwargs)
     gen = np.random.default_rng(seed)
     optim = torch.optim.Adam(policy.parameters(), lr=learning_rate)
     steps = epochs * -(-n // batch_size)
@@ -446,6 +486,11 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
                 dist = policy._get_action_dist_from_latent(latent_pi, allowed)
                 best = target.argmax(dim=1)
                 actions = torch.cat([best[:, None].float(), refine_all[torch.arange(len(idx)), best]], dim=1)
+            elif masks is not None:
+                actions = torch.as_tensor(arrays["actions"][idx])
+                allowed = allowed_primitives(torch.as_tensor(masks[idx]))
+                allowed[torch.arange(len(idx)), dist_index(actions, allowed.shape[1])] = True  # the label is always allowed
+                dist = policy._get_action_dist_from_latent(latent_pi, allowed.float())
             else:
                 actions = torch.as_tensor(arrays["actions"][idx])
                 dist = policy._get_action_dist_from_latent(latent_pi)
@@ -466,7 +511,7 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
                 total = ce + refine_weight * mse + unsafe_weight * mass
                 sums["unsafe_mass"] += float(mass.detach()) * len(idx)
             else:
-                total = nll if loss == "nll" else ce + refine_weight * mse
+                total = nll if loss == "nll" else ce + refine_weight * mse  # ce-mse, masked-ce-mse
             if fit_value:
                 value_target = returns[idx]
                 if policy.use_value_norm:

@@ -211,3 +211,73 @@ def test_relabel_far_takes_the_expert_only_beyond_its_radius():
     assert labeller.relabelled == 1
     with pytest.raises(ValueError, match="radius"):
         RelabelFar(expert, reference, radius=0.0)
+
+
+def _masked_ce_direct(policy, arrays: dict, masks: np.ndarray) -> float:
+    """-log of the label's probability under the logits masked to the allowed primitives plus the label's own."""
+    from policies.imitation import _batch
+
+    with torch.no_grad():
+        obs = _batch(arrays, np.arange(len(arrays["actions"])))
+        logits = policy.action_net(policy.mlp_extractor(policy.extract_features(obs))[0]).double().numpy()
+    labels = arrays["actions"][:, 0].astype(int)
+    allowed = masks.astype(bool) | ~masks.astype(bool).any(axis=1, keepdims=True)
+    allowed[np.arange(len(labels)), labels] = True
+    z = np.where(allowed, logits, -np.inf)
+    logp = z - z.max(axis=1, keepdims=True)
+    logp -= np.log(np.exp(logp).sum(axis=1, keepdims=True))
+    return float(-logp[np.arange(len(labels)), labels].mean())
+
+
+def test_masked_ce_mse_is_the_cross_entropy_of_the_masked_distribution_with_the_label_allowed(model):
+    """loss="masked-ce-mse": its cross-entropy (evaluated at lr 0) is the label's -log probability among the
+    allowed primitives and the label, computed directly; a label its mask forbids stays finite; the
+    unmasked loss is larger (it spreads over every primitive); a fit lowers it."""
+    policy = model.policy
+    saved = {k: v.detach().clone() for k, v in policy.state_dict().items()}
+    arrays = dict(collect(ENV, IAPFController, seeds=[0, 1]).arrays())
+    rng = np.random.default_rng(0)
+    masks = (rng.random((len(arrays["actions"]), 15)) < 0.4).astype(np.int8)
+    masks[:3] = 0  # rows that allow nothing allow everything
+    labels = arrays["actions"][:, 0].astype(int)
+    masks[3:9, labels[3:9]] = 0  # labels the mask forbids
+    arrays["primitive_mask"] = masks
+    n = len(labels)
+    try:
+        ev = behaviour_clone(policy, arrays, epochs=1, batch_size=n, learning_rate=0.0, loss="masked-ce-mse",
+                             fit_value=False)[0]
+        assert np.isfinite(ev["primitive_ce"])
+        assert ev["primitive_ce"] == pytest.approx(_masked_ce_direct(policy, arrays, masks), rel=1e-5)
+        plain = behaviour_clone(policy, arrays, epochs=1, batch_size=n, learning_rate=0.0, loss="ce-mse",
+                                fit_value=False)[0]
+        assert plain["primitive_ce"] > ev["primitive_ce"]
+        assert plain["refine_mse"] == pytest.approx(ev["refine_mse"], rel=1e-6)  # the same refinement term
+        hist = behaviour_clone(policy, arrays, epochs=20, batch_size=12, learning_rate=3e-3, loss="masked-ce-mse")
+        assert hist[-1]["primitive_ce"] < 0.5 * ev["primitive_ce"]
+    finally:
+        policy.load_state_dict(saved)
+
+
+def test_masked_ce_mse_recomputes_the_masks_from_the_stored_observations():
+    """A dataset without primitive_mask: primitive_masks() rebuilds each sample's mask from its stored (uint8)
+    voxels and graph, and agrees with the mask the env observed at that state; without mask_kwargs the fit
+    refuses before it starts."""
+    from gym_uav_formation.envs import FormationTrackingEnv
+    from policies.imitation import primitive_masks
+
+    from gym_uav_formation.action_mask import MaskConfig
+
+    # a wide neighbour margin blocks some primitives from the start (at reset the obstacles are far)
+    mask = MaskConfig(horizon=2.0, margin=1.0, neighbour_margin=2.0, neighbour_horizon=2.0, open_far_face=True)
+    env_kw = dict(scenario="paper-high", num_uavs=3, dynamics="kinematic", max_steps=8, max_agents=4, mask_config=mask)
+    arrays = collect(env_kw, IAPFController, seeds=[2], soft_labels=True).arrays()  # stores the observed mask
+    env = FormationTrackingEnv(**env_kw)
+    kwargs = env.mask_kwargs
+    env.close()
+    rebuilt = primitive_masks({k: v for k, v in arrays.items() if k != "primitive_mask"}, kwargs, batch=5)
+    assert rebuilt.shape == arrays["primitive_mask"].shape and rebuilt.dtype == np.int8
+    assert (rebuilt == arrays["primitive_mask"]).mean() >= 0.99  # voxels quantised to 1/255
+    assert 0 < rebuilt.mean() < 1  # the test means something: some primitives are blocked, some are not
+    hard = {k: v for k, v in arrays.items() if k not in ("primitive_mask", "refine_all", "cost_all")}
+    with pytest.raises(ValueError, match="mask_kwargs"):
+        behaviour_clone(None, hard, epochs=1, loss="masked-ce-mse")
