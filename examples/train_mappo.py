@@ -12,6 +12,8 @@ ValueNorm state included), <out>/progress*.csv (SB3's CSV logger, one file per c
   that each stop wherever the session does.
 - ``--init <zip>`` starts from another checkpoint's weights (e.g. the imitation warm start),
   whatever its observation space; ``--critic-warmup`` then trains the critic alone at first.
+  ``--init-logit-scale``/``--init-log-std`` shape that warm start (and an ``--anchor init`` teacher);
+  a resumed model keeps its own, and a warning says so.
 - ``--mask-horizon``/``--mask-margin`` set the primitive mask the policy trains with; its
   checkpoints record them, so a resume or a deployment keeps the mask it last trained with.
 - Keep training seeds away from the validation (100+) and test (0-9) seeds.
@@ -22,6 +24,7 @@ import csv
 import json
 import os
 import time
+import warnings
 from collections import deque
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -224,6 +227,9 @@ def main(cfg: Config) -> Path:
     if anchor_zip:
         teacher = warm_start(anchor_zip, env, hyper, cfg.init_logit_scale, cfg.init_log_std or None).policy
         hyper["anchor"] = AnchorPhase(teacher, cfg.anchor_learning_rate, cfg.anchor_epochs)
+    if resume and (cfg.init_logit_scale != 1.0 or cfg.init_log_std):
+        warnings.warn(f"resuming {resume}: --init-logit-scale and --init-log-std shape the --init warm start (and an "
+                      "'init' anchor) only; the resumed model keeps its own logits and log-std", stacklevel=1)
     if resume:  # the command line, not the checkpoint, sets the hyperparameters of the continued run;
         # the architecture (voxel preset included) is the checkpoint's
         # (actor_lr_scale shapes the optimizer's parameter groups, so it stays the checkpoint's)

@@ -86,6 +86,10 @@ def test_train_mappo_writes_tensorboard_events_and_resumes(monkeypatch, tmp_path
     rows = train.progress_rows(tmp_path / "run")
     steps = [int(float(r["time/total_timesteps"])) for r in rows]
     assert steps == sorted(steps) and steps[-1] == 192 and len(list((tmp_path / "run").glob("progress*.csv"))) == 2
+    # a resumed model keeps its own logits: the warm-start flags say so instead of being dropped silently
+    with pytest.warns(UserWarning, match="init-logit-scale"):
+        train.main(train.Config(**{**cfg.__dict__, "timesteps": 192, "resume": "auto", "tensorboard": "",
+                                   "init_logit_scale": 3.0}))
 
 
 def test_training_curves_have_labelled_axes_with_ticks(monkeypatch, tmp_path):
