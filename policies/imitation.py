@@ -373,11 +373,6 @@ def primitive_masks(arrays: dict[str, np.ndarray], mask_kwargs: dict, batch: int
                            for i in range(0, n, batch)])
 
 
-def dist_index(actions: torch.Tensor, n_primitives: int) -> torch.Tensor:
-    """The primitive column of flat actions as indices, as the distribution reads it (rounded, clipped)."""
-    return actions[:, 0].round().clamp(0, n_primitives - 1).long()
-
-
 def _batch(arrays: dict[str, np.ndarray], idx: np.ndarray) -> dict[str, torch.Tensor]:
     out = {k: torch.as_tensor(arrays[k][idx], dtype=torch.float32) for k in OBS_KEYS + ("state",)}
     out["voxels"] = out["voxels"] / 255.0
@@ -489,7 +484,7 @@ def behaviour_clone(policy, data: Dataset | dict[str, np.ndarray], *, epochs: in
             elif masks is not None:
                 actions = torch.as_tensor(arrays["actions"][idx])
                 allowed = allowed_primitives(torch.as_tensor(masks[idx]))
-                allowed[torch.arange(len(idx)), dist_index(actions, allowed.shape[1])] = True  # the label is always allowed
+                allowed[torch.arange(len(idx)), policy.action_dist.primitive_index(actions)] = True  # the label is always allowed
                 dist = policy._get_action_dist_from_latent(latent_pi, allowed.float())
             else:
                 actions = torch.as_tensor(arrays["actions"][idx])
