@@ -16,6 +16,8 @@ ValueNorm state included), <out>/progress*.csv (SB3's CSV logger, one file per c
   a resumed model keeps its own, and a warning says so.
 - ``--mask-horizon``/``--mask-margin`` set the primitive mask the policy trains with; its
   checkpoints record them, so a resume or a deployment keeps the mask it last trained with.
+- ``--obstacles`` overrides the scenario's cylinder count (a preset or a number), for training in a
+  denser field than the one the policy is scored in.
 - Keep training seeds away from the validation (100+) and test (0-9) seeds.
 """
 from __future__ import annotations
@@ -38,6 +40,7 @@ from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output
 from stable_baselines3.common.save_util import load_from_zip_file
 
 from gym_uav_formation.rewards import RewardConfig
+from gym_uav_formation.sim.obstacles import DENSITY_PRESETS
 from policies.anchor import AnchorPhase
 from policies.mappo import MAPPO
 from policies.vec_env import make_formation_vec_env
@@ -46,6 +49,9 @@ from policies.vec_env import make_formation_vec_env
 @dataclass
 class Config:
     scenario: str = "paper-medium"
+    # the scenario's cylinders, or a density preset ("low", "medium", "high") or a count: a denser field than
+    # the one deployed makes the rare crashes that PPO learns from more frequent
+    obstacles: str = ""
     num_uavs: int = 6
     dynamics: str = "kinematic"
     timesteps: int = 500_000  # agent-steps
@@ -101,7 +107,23 @@ def parse() -> Config:
     ap = config_parser(Config, __doc__.splitlines()[0])
     cfg = Config(**vars(ap.parse_args()))
     check_mask_fallback_tolerance(ap, cfg)
+    try:
+        obstacles_spec(cfg)
+    except ValueError as err:
+        ap.error(f"--obstacles: {err}")
     return cfg
+
+
+def obstacles_spec(cfg: Config) -> dict:
+    """The env's ``obstacles`` keyword from ``--obstacles`` ({} keeps the scenario's)."""
+    spec = cfg.obstacles.strip()
+    if not spec:
+        return {}
+    if spec.isdigit():
+        return {"obstacles": int(spec)}
+    if spec not in DENSITY_PRESETS:
+        raise ValueError(f"{spec!r} is neither a count nor one of {sorted(DENSITY_PRESETS)}")
+    return {"obstacles": spec}
 
 
 def make_env(cfg: Config, seed: Optional[int] = None):
@@ -109,7 +131,7 @@ def make_env(cfg: Config, seed: Optional[int] = None):
                                   num_uavs=cfg.num_uavs, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s),
                                   collision_terminates=cfg.collision_terminates, collision_penalty=cfg.collision_penalty,
                                   crash_penalty=cfg.crash_penalty,
-                                  mask_config=mask_config(cfg))
+                                  mask_config=mask_config(cfg), **obstacles_spec(cfg))
 
 
 def resume_path(cfg: Config) -> str:

@@ -57,6 +57,26 @@ def test_training_scripts_pass_the_mask_fallback_tolerance_to_the_env(monkeypatc
     env.close()
 
 
+def test_train_mappo_obstacles_override_the_scenario(monkeypatch):
+    """--obstacles 130 gives every copy a 130-cylinder field on paper-high; a bad spec stops at parse time."""
+    import pytest
+
+    pytest.importorskip("stable_baselines3")
+    train = _load_example(monkeypatch, "train_mappo")
+    for argv, count in ((["--scenario", "paper-high", "--obstacles", "130"], 130), (["--scenario", "paper-high"], 100),
+                        (["--scenario", "paper-high", "--obstacles", "low"], 50)):
+        monkeypatch.setattr(sys, "argv", ["train_mappo.py", *argv])
+        cfg = train.parse()
+        env = train.make_env(train.Config(**{**cfg.__dict__, "n_envs": 1, "dynamics": "kinematic"}))
+        env.reset()
+        assert len(env.get_attr("world")[0].obstacles) == count
+        env.close()
+    for bad in ("dense", "-5", "1.5"):
+        monkeypatch.setattr(sys, "argv", ["train_mappo.py", "--obstacles", bad])
+        with pytest.raises(SystemExit):
+            train.parse()
+
+
 def test_train_mappo_writes_tensorboard_events_and_resumes(monkeypatch, tmp_path):
     """--tensorboard DIR gives event files that TensorBoard's reader parses; --resume auto continues the count."""
     import importlib.util
