@@ -34,7 +34,7 @@ def mask_config(cfg) -> MaskConfig:
     """The env's primitive mask from a script's ``--mask-*`` flags (a negative ``--mask-fallback-tolerance``: None, off)."""
     t = float(cfg.mask_fallback_tolerance)
     return MaskConfig(horizon=cfg.mask_horizon, margin=cfg.mask_margin, open_far_face=cfg.mask_open_far_face,
-                      fallback_tolerance=None if t < 0 else t)
+                      fallback_tolerance=None if t < 0 else t, fallback_brake=bool(getattr(cfg, "mask_fallback_brake", False)))
 
 
 def check_mask_fallback_tolerance(ap: argparse.ArgumentParser, cfg) -> None:

@@ -100,6 +100,7 @@ class Config:
     mask_horizon: float = 1.0  # s
     mask_margin: float = 0.3  # m
     mask_open_far_face: bool = False  # free depth columns do not block beyond range - margin (MaskConfig.open_far_face)
+    mask_fallback_brake: bool = False  # where no primitive is clear, the env flies a stop (MaskConfig.fallback_brake)
     mask_fallback_tolerance: float = -1.0  # m; >= 0: where no primitive is clear, all within this of the clearest stay allowed (MaskConfig.fallback_tolerance); < 0: the clearest alone
 
 

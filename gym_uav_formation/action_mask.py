@@ -43,8 +43,13 @@ from gym_uav_formation.sensing.config import SensorConfig
 from gym_uav_formation.shield import path_clearance
 from gym_uav_formation.sim.crazyflie import CrazyflieParams
 
-__all__ = ["MaskConfig", "mask_from_clearance", "nominal_paths", "nominal_refinements", "primitive_clearances",
+__all__ = ["BRAKE_REFINEMENT", "MaskConfig", "boxed_in", "brake_where_boxed_in", "mask_from_clearance", "nominal_paths", "nominal_refinements", "primitive_clearances",
            "primitive_mask", "observation_mask", "observations_mask"]
+
+BRAKE_REFINEMENT = np.array([-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+"""The refinement of :attr:`MaskConfig.fallback_brake`: the shortest distance (``d - delta_d``, 0.5 m by default)
+along the primitive's own direction, ending at rest (terminal velocity and acceleration 0)."""
+BRAKE_REFINEMENT.setflags(write=False)
 
 PLANNER_SAMPLE_MARGIN = 0.01
 """The planner's default ``sample_margin``: its nominal duration uses limits shrunk by 1 %."""
@@ -73,6 +78,13 @@ class MaskConfig:
             ``-margin - x`` at its first sample there, the same for every primitive that reaches it
             at that ``x``; a UAV descending near the ground then had the widest turns tied, up and down
             alike, and kept index 0, the lower-right primitive, where its teacher climbed (``policies/pretrained/campaign/README.md``).
+        fallback_brake: where no primitive is clear, the fallback is also a stop: the refinement becomes
+            :data:`BRAKE_REFINEMENT` (the shortest segment along the fallback primitive, ending at rest), whatever
+            the controller gave (:func:`brake_where_boxed_in`). The env applies it to the actions it flies, and
+            :class:`policies.controllers.PolicyController` to the actions it returns. Off (the default, and every
+            policy before the twenty-first session). Why: of 35 UAVs that ``pb17`` lost on validation seeds, 34
+            had no clear primitive at their last decision, 31 of them for 1 s or more, and flew on at the
+            network's refinement; braking there lost 4 times fewer (``policies/pretrained/campaign/README.md``).
     """
 
     horizon: float = 1.0
@@ -84,8 +96,11 @@ class MaskConfig:
     neighbour_horizon: float = 0.5
     open_far_face: bool = False
     fallback_tolerance: Optional[float] = None
+    fallback_brake: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.fallback_brake, (bool, np.bool_)):
+            raise TypeError(f"MaskConfig.fallback_brake must be a bool, got {self.fallback_brake!r}")
         t = self.fallback_tolerance
         if t is not None and (isinstance(t, bool) or not (np.isfinite(t) and t >= 0)):
             raise ValueError(f"MaskConfig.fallback_tolerance must be None or finite and >= 0, got {t!r}")
@@ -260,6 +275,21 @@ def mask_from_clearance(clearance: np.ndarray, tolerance: Optional[float] = None
         else:
             allowed[empty] = rows >= rows.max(axis=1, keepdims=True) - tolerance
     return allowed.astype(np.int8)
+
+
+def boxed_in(clearance: np.ndarray) -> np.ndarray:
+    """(N,) bool: the rows of an (N, P) clearance with no clear primitive (the mask keeps only its fallback)."""
+    return ~(np.asarray(clearance) > 0).any(axis=1)
+
+
+def brake_where_boxed_in(refine: np.ndarray, clearance: np.ndarray) -> np.ndarray:
+    """A copy of the (N, 9) refinements with :data:`BRAKE_REFINEMENT` in the rows that are :func:`boxed_in`."""
+    refine = np.array(refine, dtype=np.result_type(refine, np.float32), copy=True)
+    rows = boxed_in(clearance)
+    if refine.shape != (rows.shape[0], BRAKE_REFINEMENT.shape[0]):
+        raise ValueError(f"refine must be (N, 9) with N = {rows.shape[0]} clearance rows, got {refine.shape}")
+    refine[rows] = BRAKE_REFINEMENT
+    return refine
 
 
 def primitive_mask(velocity: np.ndarray, voxels: np.ndarray, nodes: Optional[np.ndarray] = None,

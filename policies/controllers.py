@@ -42,6 +42,9 @@ class PolicyController:
     (an env not given is taken to have the default :class:`~gym_uav_formation.action_mask.MaskConfig`),
     the controller computes the mask itself from the observation with it, instead of reading the
     env's entry. A policy without a recorded config uses the env's entry.
+    With :attr:`MaskConfig.fallback_brake` on, the rows whose mask has no clear primitive get
+    :data:`~gym_uav_formation.action_mask.BRAKE_REFINEMENT` in place of the network's refinement, as the env
+    built with that config flies them.
     With ``shield=True`` the primitive is chosen among those that
     :func:`gym_uav_formation.shield.primitive_clearance` finds clear of the agent's own voxel map
     (each with the refinement the policy gives it; with ``shield_neighbours`` also clear of the
@@ -65,6 +68,11 @@ class PolicyController:
         self._script: dict[int, torch.jit.ScriptModule] = {}  # traced actors by graph row count (torchscript=True)
         self._shield_params = None
         self.primitive_mask = bool(getattr(policy, "masked", False)) if primitive_mask is None else bool(primitive_mask)
+        self.brake = bool(self.mask_config is not None and self.mask_config.fallback_brake)
+        if self.brake and not self.primitive_mask:
+            raise ValueError("mask_config.fallback_brake brakes where the mask has no clear primitive: it needs the mask "
+                             "(primitive_mask=True)")
+        self._boxed: Optional[np.ndarray] = None  # rows of the last act() with no clear primitive (brake on)
         if shield:
             from gym_uav_formation.shield import _check_settings
             from gym_uav_formation.sim.crazyflie import load_crazyflie
@@ -96,7 +104,14 @@ class PolicyController:
         self._mask_kwargs = env_kwargs if self.mask_config is None else {**env_kwargs, "config": self.mask_config}
 
     def _masks(self, observations: dict, agents: list[str], batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        if self._read_env_entry and all("primitive_mask" in observations[a] for a in agents):
+        if self.brake:  # the clearances themselves: the mask and the rows that brake
+            from gym_uav_formation.action_mask import boxed_in, mask_from_clearance, primitive_clearances
+
+            clear = primitive_clearances(batch["self"][:, :3].numpy(), batch["voxels"].numpy(), batch["nodes"].numpy(),
+                                         batch["mask"].numpy(), **self._mask_kwargs)
+            self._boxed = boxed_in(clear)
+            rows = mask_from_clearance(clear, self.mask_config.fallback_tolerance)
+        elif self._read_env_entry and all("primitive_mask" in observations[a] for a in agents):
             rows = np.stack([observations[a]["primitive_mask"] for a in agents])
         else:  # from the arrays already stacked for the network: the same numbers as observations_mask
             from gym_uav_formation.action_mask import primitive_mask
@@ -121,7 +136,16 @@ class PolicyController:
             flat = self._shielded(dist, batch)
         else:
             flat = dist.get_actions(deterministic=self.deterministic).cpu().numpy()
-        return _flat_to_dict(agents, flat, pol.action_dist.n_primitives)
+        return self._braked(_flat_to_dict(agents, flat, pol.action_dist.n_primitives))
+
+    def _braked(self, actions: ActionDict) -> ActionDict:
+        if self.brake:
+            from gym_uav_formation.action_mask import BRAKE_REFINEMENT
+
+            for a, boxed in zip(actions, self._boxed):
+                if boxed:
+                    actions[a] = {**actions[a], "refine": BRAKE_REFINEMENT.astype(np.float32)}
+        return actions
 
     def _act_script(self, agents: list[str], batch: dict[str, torch.Tensor], observations: dict) -> ActionDict:
         from policies.export import DeterministicActor
@@ -137,7 +161,7 @@ class PolicyController:
         if m not in self._script:
             self._script[m] = torch.jit.freeze(torch.jit.trace(DeterministicActor(self.policy).eval(), inputs))
         k, refine = self._script[m](*inputs)
-        return _flat_to_dict(agents, torch.cat([k.to(refine.dtype)[:, None], refine], dim=1).numpy(), n_prim)
+        return self._braked(_flat_to_dict(agents, torch.cat([k.to(refine.dtype)[:, None], refine], dim=1).numpy(), n_prim))
 
     def _shielded(self, dist, batch: dict[str, torch.Tensor]) -> np.ndarray:
         from gym_uav_formation.shield import primitive_clearance, shield_choice

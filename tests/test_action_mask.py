@@ -234,3 +234,49 @@ def test_env_mask_matches_the_pure_function_and_can_be_turned_off():
     off.close()
     with pytest.raises(TypeError, match="MaskConfig"):
         FormationTrackingEnv("paper-low", num_uavs=2, dynamics="kinematic", mask_config={"horizon": 1.0})
+
+
+def test_brake_where_boxed_in_replaces_exactly_the_rows_without_a_clear_primitive():
+    from gym_uav_formation.action_mask import BRAKE_REFINEMENT, boxed_in, brake_where_boxed_in
+
+    clearance = np.array([[-0.1, -2.0, 0.0], [-1.0, 0.05, -3.0], [0.4, 0.3, 0.2]])
+    refine = np.full((3, 9), 0.5, dtype=np.float32)
+    got = brake_where_boxed_in(refine, clearance)
+    np.testing.assert_array_equal(boxed_in(clearance), [True, False, False])  # 0.0 is not clear (mask_from_clearance)
+    np.testing.assert_array_equal(got[0], BRAKE_REFINEMENT)
+    np.testing.assert_array_equal(got[1:], refine[1:])
+    assert (refine == 0.5).all() and got.dtype == np.float32  # the input is not changed
+    assert BRAKE_REFINEMENT[0] == -1.0 and not BRAKE_REFINEMENT[1:].any()  # shortest distance, on axis, at rest
+    with pytest.raises(ValueError, match="refine must be"):
+        brake_where_boxed_in(refine[:2], clearance)
+    with pytest.raises(TypeError, match="fallback_brake"):
+        MaskConfig(fallback_brake=1)
+
+
+def test_env_flies_the_brake_where_its_mask_is_empty_and_only_there():
+    """A margin wider than the window closes every primitive, so every UAV is boxed in and brakes; by default it does not."""
+    from gym_uav_formation.action_mask import BRAKE_REFINEMENT
+    from gym_uav_formation.envs import FormationTrackingEnv
+
+    kw = dict(scenario="paper-low", num_uavs=3, obstacles="none", dynamics="kinematic", max_steps=6)
+    refine = np.linspace(-0.9, 0.9, 9).astype(np.float32)
+    flown = {}
+    for brake, margin in ((True, 20.0), (False, 20.0), (True, 0.3)):
+        env = FormationTrackingEnv(**kw, mask_config=MaskConfig(margin=margin, fallback_brake=brake))
+        obs, _ = env.reset(seed=3)
+        boxed = [not obs[a]["primitive_mask"].all() and obs[a]["primitive_mask"].sum() <= 1 for a in env.agents]
+        _, _, _, _, infos = env.step({a: {"primitive": int(np.argmax(obs[a]["primitive_mask"])), "refine": refine}
+                                      for a in env.agents})
+        flown[brake, margin] = (env.prev_action[:, 15:].copy(), [infos[a]["braked"] for a in infos], boxed)
+        env.close()
+    got, braked, boxed = flown[True, 20.0]
+    assert all(boxed) and all(braked)
+    np.testing.assert_allclose(got, np.broadcast_to(BRAKE_REFINEMENT, got.shape))
+    got, braked, _ = flown[False, 20.0]  # the same empty mask, brake off: the action's refinement is flown
+    assert not any(braked)
+    np.testing.assert_allclose(got, np.broadcast_to(refine, got.shape), atol=1e-6)
+    got, braked, boxed = flown[True, 0.3]  # an empty field with the usual margin: nothing to brake for
+    assert not any(boxed) and not any(braked)
+    np.testing.assert_allclose(got, np.broadcast_to(refine, got.shape), atol=1e-6)
+    with pytest.raises(ValueError, match="primitive_mask=True"):
+        FormationTrackingEnv(**kw, primitive_mask=False, mask_config=MaskConfig(fallback_brake=True))

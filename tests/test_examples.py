@@ -50,10 +50,13 @@ def test_training_scripts_pass_the_mask_fallback_tolerance_to_the_env(monkeypatc
     assert config.fallback_tolerance == 0.1 and config.horizon == 2.0
     monkeypatch.setattr(sys, "argv", ["pretrain_imitation.py"])
     assert pretrain.env_kwargs(pretrain.parse())["mask_config"].fallback_tolerance is None
-    monkeypatch.setattr(sys, "argv", ["train_mappo.py", "--mask-fallback-tolerance", "0.2"])
+    monkeypatch.setattr(sys, "argv", ["train_mappo.py", "--mask-fallback-tolerance", "0.2", "--mask-fallback-brake"])
     cfg = train.parse()
     env = train.make_env(train.Config(**{**cfg.__dict__, "n_envs": 1, "dynamics": "kinematic"}))
-    assert env.get_attr("mask_config", [0])[0].fallback_tolerance == 0.2
+    config = env.get_attr("mask_config", [0])[0]
+    assert config.fallback_tolerance == 0.2 and config.fallback_brake is True
+    monkeypatch.setattr(sys, "argv", ["pretrain_imitation.py"])
+    assert pretrain.env_kwargs(pretrain.parse())["mask_config"].fallback_brake is False
     env.close()
 
 

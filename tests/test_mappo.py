@@ -344,3 +344,34 @@ def test_from_weights_keeps_the_runs_progress_only_when_asked(tmp_path):
     for a, b in zip(resumed.policy.parameters(), model.policy.parameters()):
         assert torch.equal(a, b)
     venv.close()
+
+
+def test_controller_brakes_where_its_recorded_mask_is_empty_as_the_env_does():
+    from gym_uav_formation.action_mask import BRAKE_REFINEMENT, MaskConfig
+
+    env_kw = {**EASY, "sensing": "analytic", "obstacles": "high", "num_uavs": 6, "max_steps": 8}
+    venv = make_formation_vec_env(1, seed=0, **env_kw)
+    model = MAPPO(venv, n_steps=8, batch_size=24, n_epochs=1, seed=0)
+    venv.close()
+    env = FormationTrackingEnv(**env_kw)
+    obs, _ = env.reset(seed=104)
+    agents = list(obs)
+    plain = PolicyController(model.policy).act(obs)
+    closed = MaskConfig(margin=20.0, fallback_brake=True)  # every row boxed in
+    for script in (False, True):
+        ctrl = PolicyController(model.policy, mask_config=closed, torchscript=script)
+        ctrl.reset({"env": env})
+        got = ctrl.act(obs)
+        assert all(np.array_equal(got[a]["refine"], BRAKE_REFINEMENT.astype(np.float32)) for a in agents)
+    # the usual margin: only the rows with no clear primitive brake, the rest is the network's action
+    ctrl = PolicyController(model.policy, mask_config=MaskConfig(fallback_brake=True))
+    ctrl.reset({"env": env})
+    got = ctrl.act(obs)
+    assert not ctrl._boxed.all()
+    for a, boxed in zip(agents, ctrl._boxed):
+        if not boxed:
+            assert got[a]["primitive"] == plain[a]["primitive"]
+            np.testing.assert_allclose(got[a]["refine"], plain[a]["refine"])
+    with pytest.raises(ValueError, match="needs the mask"):
+        PolicyController(model.policy, mask_config=closed, primitive_mask=False)
+    env.close()

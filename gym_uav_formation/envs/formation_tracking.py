@@ -11,7 +11,8 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from gym_uav_formation.action_mask import MaskConfig, primitive_mask as compute_primitive_mask
+from gym_uav_formation.action_mask import (BRAKE_REFINEMENT, MaskConfig, boxed_in, mask_from_clearance,
+                                            primitive_clearances)
 from gym_uav_formation.distance import signed_distance
 from gym_uav_formation.estimation import TargetEstimator
 from gym_uav_formation.formation import FormationSchedule, conflict_intensity, formation_error_and_gradient, formation_error_percent
@@ -200,6 +201,9 @@ class FormationTrackingEnv(ParallelEnv):
             collision_terminates: whether such a contact terminates that UAV.
             primitive_mask: add the ``primitive_mask`` observation entry (see Observation Space).
             mask_config: the mask's look-ahead and margins (:class:`~gym_uav_formation.action_mask.MaskConfig`).
+                With ``fallback_brake=True`` a UAV whose mask had no clear primitive flies the chosen primitive
+                with :data:`~gym_uav_formation.action_mask.BRAKE_REFINEMENT` instead of its action's refinement
+                (``info[agent]["braked"]``); it needs ``primitive_mask=True``.
             start_jitter: uniform start offset around each slot (m).
             min_altitude, max_altitude, bounds_margin: termination limits (m).
             render_mode: ``"rgb_array"`` (uint8 (H, W, 3)) or ``"human"`` (PyBullet GUI; needs a display).
@@ -265,6 +269,9 @@ class FormationTrackingEnv(ParallelEnv):
         if not isinstance(mask_config, MaskConfig):
             raise TypeError(f"mask_config must be a MaskConfig, got {type(mask_config).__name__}")
         self.use_primitive_mask, self.mask_config = bool(primitive_mask), mask_config
+        if mask_config.fallback_brake and not self.use_primitive_mask:
+            raise ValueError("mask_config.fallback_brake needs the mask: primitive_mask=True")
+        self._boxed_in = np.zeros(self.num_uavs, dtype=bool)  # no clear primitive at the last observation
         self.min_altitude, self.max_altitude, self.bounds_margin = float(min_altitude), float(max_altitude), float(bounds_margin)
         self.library = PrimitiveLibrary()
         self.segment_timing = segment_timing
@@ -411,6 +418,8 @@ class FormationTrackingEnv(ParallelEnv):
         if self._needs_reset:
             raise RuntimeError("call reset() before step(), and again after the episode has ended")
         index, refine = self._parse_actions(actions)
+        braked = self._boxed_in & self.alive if self.mask_config.fallback_brake else np.zeros(self.num_uavs, dtype=bool)
+        refine[braked] = BRAKE_REFINEMENT
         world, s = self.world, self.world.state
         heading = self._headings(s)
         traj = plan_primitives(s.pos, s.vel, self._acc, index, refine, heading, world.params, **self.planner_kwargs)
@@ -461,7 +470,8 @@ class FormationTrackingEnv(ParallelEnv):
         for a in live:
             i = self.agent_index[a]
             info = {"reward_terms": {k: float(v[i]) for k, v in terms.items()}, "step_metrics": dict(step_metrics),
-                    "contact": bool(contact_any[i]), "collision": bool(contact_hit[i]), "crashed": bool(newly_dead[i])}
+                    "contact": bool(contact_any[i]), "collision": bool(contact_hit[i]), "crashed": bool(newly_dead[i]),
+                    "braked": bool(braked[i])}
             if episode is not None:
                 info["episode"] = dict(episode)
             infos[a] = info
@@ -594,8 +604,11 @@ class FormationTrackingEnv(ParallelEnv):
             obs[agent] = {"self": own[i].copy(), "voxels": voxels[i], "nodes": nodes, "edges": edges, "mask": mask}
         if self.use_primitive_mask and obs:
             idx = [self.agent_index[a] for a in agents]
-            masks = compute_primitive_mask(own[idx, :3], voxels[idx], np.stack([obs[a]["nodes"] for a in agents]),
-                                           np.stack([obs[a]["mask"] for a in agents]), **self.mask_kwargs)
+            clear = primitive_clearances(own[idx, :3], voxels[idx], np.stack([obs[a]["nodes"] for a in agents]),
+                                         np.stack([obs[a]["mask"] for a in agents]), **self.mask_kwargs)
+            masks = mask_from_clearance(clear, self.mask_config.fallback_tolerance)  # = action_mask.primitive_mask
+            self._boxed_in[:] = False
+            self._boxed_in[idx] = boxed_in(clear)
             for a, m_row in zip(agents, masks):
                 obs[a]["primitive_mask"] = m_row
         return obs
