@@ -84,7 +84,8 @@ class MaskConfig:
             :class:`policies.controllers.PolicyController` to the actions it returns. Off (the default, and every
             policy before the twenty-first session). Why: of 35 UAVs that ``pb17`` lost on validation seeds, 34
             had no clear primitive at their last decision, 31 of them for 1 s or more, and flew on at the
-            network's refinement; braking there lost 4 times fewer (``policies/pretrained/campaign/README.md``).
+            network's refinement; braking there lost 8 against 35 on the same 2400 validation UAVs, with no
+            retraining (``policies/pretrained/campaign/README.md``).
     """
 
     horizon: float = 1.0
