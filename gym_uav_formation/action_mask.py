@@ -43,8 +43,8 @@ from gym_uav_formation.sensing.config import SensorConfig
 from gym_uav_formation.shield import path_clearance
 from gym_uav_formation.sim.crazyflie import CrazyflieParams
 
-__all__ = ["BRAKE_REFINEMENT", "MaskConfig", "boxed_in", "brake_where_boxed_in", "mask_from_clearance", "nominal_paths", "nominal_refinements", "primitive_clearances",
-           "primitive_mask", "observation_mask", "observations_mask"]
+__all__ = ["BRAKE_REFINEMENT", "MaskConfig", "boxed_in", "brake_where_boxed_in", "mask_from_clearance", "nominal_paths",
+           "nominal_refinements", "primitive_clearances", "primitive_mask", "observation_mask", "observations_mask"]
 
 BRAKE_REFINEMENT = np.array([-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 """The refinement of :attr:`MaskConfig.fallback_brake`: the shortest distance (``d - delta_d``, 0.5 m by default)
