@@ -283,10 +283,11 @@ def boxed_in(clearance: np.ndarray) -> np.ndarray:
     return ~(np.asarray(clearance) > 0).any(axis=1)
 
 
-def brake_where_boxed_in(refine: np.ndarray, clearance: np.ndarray) -> np.ndarray:
-    """A copy of the (N, 9) refinements with :data:`BRAKE_REFINEMENT` in the rows that are :func:`boxed_in`."""
+def brake_where_boxed_in(refine: np.ndarray, boxed: np.ndarray) -> np.ndarray:
+    """A copy of the (N, 9) refinements with :data:`BRAKE_REFINEMENT` in the rows where ``boxed`` (N,) is true
+    (:func:`boxed_in` of their clearances)."""
     refine = np.array(refine, dtype=np.result_type(refine, np.float32), copy=True)
-    rows = boxed_in(clearance)
+    rows = np.asarray(boxed, dtype=bool)
     if refine.shape != (rows.shape[0], BRAKE_REFINEMENT.shape[0]):
         raise ValueError(f"refine must be (N, 9) with N = {rows.shape[0]} clearance rows, got {refine.shape}")
     refine[rows] = BRAKE_REFINEMENT

@@ -136,16 +136,15 @@ class PolicyController:
             flat = self._shielded(dist, batch)
         else:
             flat = dist.get_actions(deterministic=self.deterministic).cpu().numpy()
-        return self._braked(_flat_to_dict(agents, flat, pol.action_dist.n_primitives))
+        return self._to_actions(agents, flat)
 
-    def _braked(self, actions: ActionDict) -> ActionDict:
+    def _to_actions(self, agents: list[str], flat: np.ndarray) -> ActionDict:
+        """Flat (n, 10) actions as the action dict, braked where the mask had no clear primitive (brake on)."""
         if self.brake:
-            from gym_uav_formation.action_mask import BRAKE_REFINEMENT
+            from gym_uav_formation.action_mask import brake_where_boxed_in
 
-            for a, boxed in zip(actions, self._boxed):
-                if boxed:
-                    actions[a] = {**actions[a], "refine": BRAKE_REFINEMENT.astype(np.float32)}
-        return actions
+            flat = np.concatenate([flat[:, :1], brake_where_boxed_in(flat[:, 1:], self._boxed)], axis=1)
+        return _flat_to_dict(agents, flat, self.policy.action_dist.n_primitives)
 
     def _act_script(self, agents: list[str], batch: dict[str, torch.Tensor], observations: dict) -> ActionDict:
         from policies.export import DeterministicActor
@@ -161,7 +160,7 @@ class PolicyController:
         if m not in self._script:
             self._script[m] = torch.jit.freeze(torch.jit.trace(DeterministicActor(self.policy).eval(), inputs))
         k, refine = self._script[m](*inputs)
-        return self._braked(_flat_to_dict(agents, torch.cat([k.to(refine.dtype)[:, None], refine], dim=1).numpy(), n_prim))
+        return self._to_actions(agents, torch.cat([k.to(refine.dtype)[:, None], refine], dim=1).numpy())
 
     def _shielded(self, dist, batch: dict[str, torch.Tensor]) -> np.ndarray:
         from gym_uav_formation.shield import primitive_clearance, shield_choice

@@ -241,14 +241,14 @@ def test_brake_where_boxed_in_replaces_exactly_the_rows_without_a_clear_primitiv
 
     clearance = np.array([[-0.1, -2.0, 0.0], [-1.0, 0.05, -3.0], [0.4, 0.3, 0.2]])
     refine = np.full((3, 9), 0.5, dtype=np.float32)
-    got = brake_where_boxed_in(refine, clearance)
+    got = brake_where_boxed_in(refine, boxed_in(clearance))
     np.testing.assert_array_equal(boxed_in(clearance), [True, False, False])  # 0.0 is not clear (mask_from_clearance)
     np.testing.assert_array_equal(got[0], BRAKE_REFINEMENT)
     np.testing.assert_array_equal(got[1:], refine[1:])
     assert (refine == 0.5).all() and got.dtype == np.float32  # the input is not changed
     assert BRAKE_REFINEMENT[0] == -1.0 and not BRAKE_REFINEMENT[1:].any()  # shortest distance, on axis, at rest
     with pytest.raises(ValueError, match="refine must be"):
-        brake_where_boxed_in(refine[:2], clearance)
+        brake_where_boxed_in(refine[:2], boxed_in(clearance))
     with pytest.raises(TypeError, match="fallback_brake"):
         MaskConfig(fallback_brake=1)
 

@@ -11,7 +11,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from gym_uav_formation.action_mask import (BRAKE_REFINEMENT, MaskConfig, boxed_in, mask_from_clearance,
+from gym_uav_formation.action_mask import (MaskConfig, boxed_in, brake_where_boxed_in, mask_from_clearance,
                                             primitive_clearances)
 from gym_uav_formation.distance import signed_distance
 from gym_uav_formation.estimation import TargetEstimator
@@ -419,7 +419,7 @@ class FormationTrackingEnv(ParallelEnv):
             raise RuntimeError("call reset() before step(), and again after the episode has ended")
         index, refine = self._parse_actions(actions)
         braked = self._boxed_in & self.alive if self.mask_config.fallback_brake else np.zeros(self.num_uavs, dtype=bool)
-        refine[braked] = BRAKE_REFINEMENT
+        refine = brake_where_boxed_in(refine, braked)
         world, s = self.world, self.world.state
         heading = self._headings(s)
         traj = plan_primitives(s.pos, s.vel, self._acc, index, refine, heading, world.params, **self.planner_kwargs)

@@ -1,6 +1,6 @@
 """Replay the episodes of a validation set that lost a UAV and say what each lost UAV hit, and how boxed in it was.
 
-usage: python policies/pretrained/campaign/loss_replay.py SPEC SCENARIO SEEDS OUT.csv [--label L]
+usage: python policies/pretrained/campaign/loss_replay.py SPEC SCENARIO SEEDS OUT.csv
 
 ``SEEDS`` is a range or list (``2400-2499`` or ``2403,2417``): give a set's ``seeds_with_a_loss`` (score_set.py's
 column) to replay only those. The episodes are the evaluation's (full physics, one torch thread, the policy's
@@ -20,7 +20,6 @@ A campaign tool, beside score_set.py; it goes with this folder when the run ship
 from __future__ import annotations
 
 import argparse
-import csv
 from collections import defaultdict, deque
 from pathlib import Path
 
@@ -31,6 +30,7 @@ from gym_uav_formation.action_mask import primitive_clearances
 from gym_uav_formation.controllers import make_controller
 from gym_uav_formation.envs import FormationTrackingEnv
 from gym_uav_formation.harness.commands import parse_seeds
+from score_set import append_row  # the sibling script (this folder is the script's path)
 
 HISTORY = 8
 UAV_CONTACT_M = 0.3
@@ -52,8 +52,7 @@ def replay(spec: str, scenario: str, seed: int) -> list[dict]:
             clear = primitive_clearances(np.stack([live[a]["self"][:3] for a in agents]),
                                          np.stack([live[a]["voxels"] for a in agents]),
                                          np.stack([live[a]["nodes"] for a in agents]),
-                                         np.stack([live[a]["mask"] for a in agents]), **{
-                                             k: v for k, v in mask_kwargs.items()})
+                                         np.stack([live[a]["mask"] for a in agents]), **mask_kwargs)
             actions = ctrl.act(live)
             for j, a in enumerate(agents):
                 k = int(actions[a]["primitive"])
@@ -89,18 +88,9 @@ def main() -> None:
     p.add_argument("spec"), p.add_argument("scenario"), p.add_argument("seeds"), p.add_argument("out")
     args = p.parse_args()
     torch.set_num_threads(1)  # as harness.evaluate's workers: the same episodes
-    seeds = parse_seeds(args.seeds) if "-" in args.seeds else [int(s) for s in args.seeds.replace(" ", ",").split(",") if s]
-    out = Path(args.out)
-    for seed in seeds:
-        rows = replay(args.spec, args.scenario, seed)
-        for row in rows:
-            new = not out.exists()
-            with out.open("a", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=list(row))
-                if new:
-                    w.writeheader()
-                w.writerow(row)
-            print(row, flush=True)
+    for seed in parse_seeds(args.seeds.replace(" ", ",")):  # score_set.py's space-separated loss seeds too
+        for row in replay(args.spec, args.scenario, seed):
+            append_row(Path(args.out), row)
 
 
 if __name__ == "__main__":

@@ -50,6 +50,17 @@ def score(results: list[dict]) -> dict:
                 strays=strays, seeds_with_a_loss=" ".join(seeds))
 
 
+def append_row(out: Path, row: dict) -> None:
+    """Append ``row`` to the CSV ``out`` (its header first when the file is new) and print it."""
+    new = not out.exists()
+    with out.open("a", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(row))
+        if new:
+            w.writeheader()
+        w.writerow(row)
+    print(row, flush=True)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("spec"), p.add_argument("scenario"), p.add_argument("seeds"), p.add_argument("label")
@@ -60,14 +71,7 @@ def main() -> None:
                      dynamics="pybullet", workers=args.workers, label=args.label)
     row = dict(checkpoint=args.label, deployment="network + recorded mask", scenario=args.scenario,
                seeds=args.seeds, **score(evaluate(cfg, progress=False)))
-    out = Path(args.out)
-    new = not out.exists()
-    with out.open("a", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(row))
-        if new:
-            w.writeheader()
-        w.writerow(row)
-    print(row, flush=True)
+    append_row(Path(args.out), row)
 
 
 if __name__ == "__main__":
