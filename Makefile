@@ -40,10 +40,10 @@ rllib-install: $(RLLIB_STAMP)
 test-rllib: $(RLLIB_STAMP)
 	$(RLLIB_VENV)/bin/python -m pytest -q tests/test_rllib.py
 
-# the README's Table I (about 6 min on 2 cores): every method, three densities, seeds 0-4, full physics
+# the README's Table I (about 15 min on 2 cores): every method, three densities, test seeds 0-9, full physics
 table1: $(STAMP)
 	$(VENV)/bin/uav-formation compare --scenarios paper-low,paper-medium,paper-high \
-		--controllers mappo,mappo-unshielded,fly-at-target+shield,iapf,vrb,leader,fly-at-target,random --seeds 0-4 --out outputs/table1
+		--controllers mappo,mappo-bare,iapf,vrb,leader,fly-at-target+shield,fly-at-target,random --seeds 0-9 --out outputs/table1
 
 clean:
 	rm -rf outputs build dist *.egg-info .pytest_cache

@@ -30,7 +30,7 @@ import warnings
 from collections import deque
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 import torch
@@ -89,6 +89,7 @@ class Config:
     tensorboard: str = ""  # also log to this TensorBoard directory (SB3's TensorBoard output)
     progress: bool = False  # SB3's progress bar
     lambda_s: float = 0.1  # the paper's smoothness weight, on the snap in units of RewardConfig.snap_scale (100 m/s^4)
+    lambda_z: float = 0.0  # formation-size weight (RewardConfig.lambda_z): not in the paper's eq. 8, so 0 by default
     ent_coef: float = 0.01
     # kinematic bodies pass through cylinders, full physics flips the Crazyflie on any touch: with
     # collision_terminates the kinematic env ends a UAV at its first contact, as pybullet does
@@ -129,7 +130,7 @@ def obstacles_spec(cfg: Config) -> dict:
 
 def make_env(cfg: Config, seed: Optional[int] = None):
     return make_formation_vec_env(cfg.n_envs, subprocess=cfg.n_envs > 1, seed=cfg.seed if seed is None else seed, scenario=cfg.scenario,
-                                  num_uavs=cfg.num_uavs, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s),
+                                  num_uavs=cfg.num_uavs, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s, lambda_z=cfg.lambda_z),
                                   collision_terminates=cfg.collision_terminates, collision_penalty=cfg.collision_penalty,
                                   crash_penalty=cfg.crash_penalty,
                                   mask_config=mask_config(cfg), **obstacles_spec(cfg))
@@ -200,8 +201,11 @@ def progress_rows(out: Path) -> list[dict]:
     return sorted(rows, key=lambda r: float(r["time/total_timesteps"]))
 
 
-def plot_curve(rows: list[dict], out_png: Path, title: str = "graph MAPPO training"):
-    """The paper's Fig. 5 panels against agent-steps: episode reward, collision rate and tracking error."""
+def plot_curve(rows: list[dict], out_png: Path, title: str = "graph MAPPO training",
+               marks: Sequence[tuple[float, str]] = ()):
+    """The paper's Fig. 5 panels against agent-steps: episode reward, collision rate and tracking error.
+
+    ``marks``: ``(agent_step, label)`` pairs drawn as grey vertical lines (the stages of a lineage)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -222,6 +226,10 @@ def plot_curve(rows: list[dict], out_png: Path, title: str = "graph MAPPO traini
         ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v / 1e3:.0f}k"))
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
+        for step, text in marks:
+            ax.axvline(step, color="0.6", lw=0.8, ls=":")
+            ax.text(step, 1.0, f" {text}", transform=ax.get_xaxis_transform(), fontsize=7, color="0.35", va="top", rotation=90,
+                    bbox=dict(fc="white", ec="none", alpha=0.7, pad=0.5))
     x, y = series("rollout/alive_pct")
     if x:
         twin = axes[1].twinx()

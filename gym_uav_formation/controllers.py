@@ -21,7 +21,8 @@ A *controller* drives every UAV of a :class:`~gym_uav_formation.envs.FormationTr
       mine = "mypkg.control:MyController"
 
   The learned policies come in this way too: this project's ``setup.cfg`` registers ``mappo``
-  and ``mappo-unshielded`` from its ``policies`` package;
+  (the shipped controller), ``mappo-bare`` (its network alone) and ``mappo-unshielded`` (a deprecated
+  alias of ``mappo``) from its ``policies`` package;
 - ``module:attr`` (``attr`` a class or factory, called with the keyword arguments, or an instance);
 - a checkpoint that a *resolver* in the group :data:`CHECKPOINT_GROUP` claims. A resolver is a
   callable ``resolver(spec) -> factory | None``: it returns a factory of controllers (called with

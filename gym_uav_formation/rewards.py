@@ -14,9 +14,19 @@ term     definition (sum over samples ``k``)                 unit        scope
 ``r_t``  ``-sum_k ||mean_i p_ik - p0_k||^2 * dt``            m^2 s       team (shared)
 ``r_o``  ``-sum_k exp(-d(p_ik) + d0) * dt``                  s           per UAV ``i``
 ``r_s``  ``-sum_k ||d^4 p_ik / dt^4 / s_ref||^2 * dt``       s           per UAV ``i``
+``r_z``  ``-sum_k log(R(P_k) / R(O))^2 * dt`` (not in eq. 8) s           team (shared)
 =======  =================================================  ==========  =================
 
 Choices (the paper leaves them open):
+
+* **Formation size** ``r_z`` (weight ``lambda_z``, default 0: eq. 8 as the paper writes it). The
+  graph-Laplacian error ``f`` is invariant to scale, and ``r_t`` scores only the centroid, so eq. 8
+  leaves the size of the formation free. ``R`` is the RMS distance of the UAVs from their centroid
+  (of the swarm ``P_k``, and of the template ``O``); the log ratio makes twice and half the size
+  cost the same. Policies trained without it drift to a size they pick: ``policies/pretrained``'s
+  holds a 6-UAV ring at about twice the template's radius and a 4-UAV square at about four times
+  (the paper's Table I has its swarms near the template's 2 m spacing). ``lambda_z > 0`` is a
+  deviation from the paper, and is reported wherever it is used.
 
 * **Snap scale** ``s_ref = snap_scale`` (default 100 m s^-4, about ``sqrt(12) a_max / tau^2`` for the
   Crazyflie at the 0.5 s decision period ``tau``: the RMS snap of the smoothest change of the
@@ -83,11 +93,13 @@ __all__ = [
     "tracking_term",
     "obstacle_term",
     "smoothness_term",
+    "rms_radius",
+    "size_term",
     "compute_reward",
 ]
 
-#: Names of the four reward terms, in the order of eq. 8.
-TERMS: Tuple[str, ...] = ("r_f", "r_t", "r_o", "r_s")
+#: Names of the reward terms: eq. 8's four in its order, then the formation size (weight 0 by default).
+TERMS: Tuple[str, ...] = ("r_f", "r_t", "r_o", "r_s", "r_z")
 
 FormationErrorFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -100,6 +112,8 @@ class RewardConfig:
     ----------
     lambda_f, lambda_t, lambda_o, lambda_s : float
         Weights of eq. 8 (paper: 1.0, 1.5, 2.0, 0.1).
+    lambda_z : float
+        Weight of the formation-size term ``r_z`` (not in the paper; default 0, module docstring).
     snap_scale : float
         ``s_ref`` (m s^-4, > 0): the snap is measured in units of it (module docstring); 1 = raw.
     dt : float
@@ -123,6 +137,7 @@ class RewardConfig:
     lambda_t: float = 1.5
     lambda_o: float = 2.0
     lambda_s: float = 0.1
+    lambda_z: float = 0.0
     snap_scale: float = 100.0
     dt: float = 0.1
     d0: float = 0.5
@@ -136,7 +151,7 @@ class RewardConfig:
             raise ValueError(f"sample must be 'planned' or 'flown', got {self.sample!r}")
         if not (np.isfinite(self.dt) and self.dt > 0):
             raise ValueError(f"dt must be a positive number of seconds, got {self.dt}")
-        for name in ("lambda_f", "lambda_t", "lambda_o", "lambda_s", "d0", "max_exponent"):
+        for name in ("lambda_f", "lambda_t", "lambda_o", "lambda_s", "lambda_z", "d0", "max_exponent"):
             if not np.isfinite(getattr(self, name)):
                 raise ValueError(f"{name} must be finite, got {getattr(self, name)}")
         if not (np.isfinite(self.snap_scale) and self.snap_scale > 0):
@@ -144,8 +159,9 @@ class RewardConfig:
 
     @property
     def weights(self) -> Dict[str, float]:
-        """``{"r_f": lambda_f, "r_t": lambda_t, "r_o": lambda_o, "r_s": lambda_s}``."""
-        return {"r_f": self.lambda_f, "r_t": self.lambda_t, "r_o": self.lambda_o, "r_s": self.lambda_s}
+        """``{"r_f": lambda_f, "r_t": lambda_t, "r_o": lambda_o, "r_s": lambda_s, "r_z": lambda_z}``."""
+        return {"r_f": self.lambda_f, "r_t": self.lambda_t, "r_o": self.lambda_o, "r_s": self.lambda_s,
+                "r_z": self.lambda_z}
 
     def to_dict(self) -> Dict[str, object]:
         return asdict(self)
@@ -250,6 +266,29 @@ def smoothness_term(snap: np.ndarray, dt: float, scale: float = 1.0) -> np.ndarr
     return -np.einsum("knd,knd->n", s, s) * dt
 
 
+def rms_radius(points: np.ndarray) -> np.ndarray:
+    """RMS distance of the ``N`` points from their centroid, ``(..., N, 3) -> (...)`` (m)."""
+    p = np.asarray(points, dtype=np.float64)
+    c = p - p.mean(axis=-2, keepdims=True)
+    return np.sqrt(np.einsum("...nd,...nd->...", c, c) / p.shape[-2])
+
+
+def size_term(positions: np.ndarray, template: np.ndarray, dt: float, floor: float = 1e-3) -> float:
+    """``r_z = -sum_k log(R(P_k) / R(O_k))^2 dt`` (s), ``R`` = :func:`rms_radius`.
+
+    ``positions`` ``(M, N, 3)``; ``template`` ``(N, 3)`` or ``(M, N, 3)``. Both radii are floored at
+    ``floor`` metres (a collapsed swarm costs ``log(floor / R(O))^2`` per second, not infinity); a
+    template of one point (or coincident ones) gives 0.
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    tpl = np.asarray(template, dtype=np.float64)
+    r_tpl = rms_radius(tpl)
+    if np.all(r_tpl < floor):
+        return 0.0
+    ratio = np.maximum(rms_radius(pos), floor) / np.maximum(r_tpl, floor)
+    return -float(np.sum(np.log(ratio) ** 2)) * dt
+
+
 def compute_reward(
     positions: np.ndarray,
     target_positions: np.ndarray,
@@ -274,8 +313,8 @@ def compute_reward(
         Fourth derivative of position (m s^-4). ``None``: finite differences of ``positions``
         (:func:`snap_from_positions`, for ``sample="flown"``).
     template : ``(N, 3)`` or ``(M, N, 3)`` or None
-        Desired formation (any placement; only its shape matters). May be ``None`` when
-        ``formation_errors`` is given.
+        Desired formation (any placement; ``r_f`` reads only its shape, ``r_z`` its size). May be
+        ``None`` when ``formation_errors`` is given and ``lambda_z`` is 0 (``r_z`` is then 0).
     field : CylinderField or None
         Obstacles. Ignored when ``distances`` is given.
     config : RewardConfig
@@ -289,8 +328,8 @@ def compute_reward(
     Returns
     -------
     dict
-        ``r_f, r_t, r_o, r_s``: unweighted terms per agent ``(N,)`` (``r_f``, ``r_t`` are the
-        same for every agent); ``weighted_r_f`` ... ``weighted_r_s``: ``lambda * term`` ``(N,)``;
+        ``r_f, r_t, r_o, r_s, r_z``: unweighted terms per agent ``(N,)`` (``r_f``, ``r_t``, ``r_z`` are
+        the same for every agent); ``weighted_r_f`` ... ``weighted_r_z``: ``lambda * term`` ``(N,)``;
         ``total`` ``(N,)``: their sum, the agent rewards; ``team_<key>`` (float) for each of the
         above: the mean over agents (``team_total`` is the team reward); plus ``num_samples``,
         ``dt`` and ``sample``.
@@ -304,6 +343,8 @@ def compute_reward(
     if tgt.shape not in ((3,), (m, 3)):
         raise ValueError(f"target_positions must be (3,) or ({m}, 3), got {tgt.shape}")
 
+    if template is None and cfg.lambda_z != 0.0 and n >= 2:
+        raise ValueError("lambda_z scores the formation size against the template: give the template")
     if formation_errors is None:
         if template is None:
             raise ValueError("give a formation template or precomputed formation_errors")
@@ -327,6 +368,7 @@ def compute_reward(
         "r_t": np.full(n, tracking_term(pos, tgt, cfg.dt)),
         "r_o": obstacle_term(d, cfg.dt, cfg.d0, cfg.max_exponent),
         "r_s": smoothness_term(s, cfg.dt, cfg.snap_scale),
+        "r_z": np.full(n, size_term(pos, template, cfg.dt) if template is not None and n >= 2 else 0.0),
     }
     out: Dict[str, Union[np.ndarray, float, int, str]] = dict(terms)
     w = cfg.weights

@@ -10,7 +10,9 @@ global ``state`` is for its critic), so a controller needs nothing but what the 
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import warnings
 from pathlib import Path
 from typing import Any, Callable, Optional
 
@@ -199,19 +201,37 @@ def load_policy(path: str | Path, deterministic: bool = True, **kwargs: Any) -> 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained" / "mappo_paper_medium_n6.zip"
 
 
-def load_pretrained(deterministic: bool = True, shield: bool = True, **kwargs: Any) -> PolicyController:
-    """The checkpoint shipped in ``policies/pretrained/`` (trained on paper-medium, N = 6).
+def load_pretrained(deterministic: bool = True, **kwargs: Any) -> PolicyController:
+    """The controller shipped in ``policies/pretrained/`` (N = 6, full physics; its lineage: ``policies/pretrained/campaign``).
 
-    With its collision shield by default: that is how it was evaluated (``policies/pretrained/README.md``).
+    The network with the primitive mask it was trained with, brake included, both read from the
+    checkpoint's recorded :class:`~gym_uav_formation.action_mask.MaskConfig`: no shield and no
+    privileged input (``policies/pretrained/README.md``). ``kwargs`` go to :class:`PolicyController`
+    (``torchscript=True``, ``shield=True`` for the old shield on top).
     """
     if not PRETRAINED.is_file():
         raise FileNotFoundError(f"no pretrained checkpoint at {PRETRAINED}")
-    return load_policy(PRETRAINED, deterministic, shield=shield, **kwargs)
+    return load_policy(PRETRAINED, deterministic, **kwargs)
+
+
+def load_pretrained_bare(deterministic: bool = True, **kwargs: Any) -> PolicyController:
+    """The shipped network alone: no primitive mask, no brake, no shield (the bare row of the tables)."""
+    from policies.mappo import MAPPO
+
+    if not PRETRAINED.is_file():
+        raise FileNotFoundError(f"no pretrained checkpoint at {PRETRAINED}")
+    policy = MAPPO.load(str(PRETRAINED), device="cpu").policy
+    config = getattr(policy, "mask_config", None)
+    bare = dataclasses.replace(config, fallback_brake=False) if config is not None else None
+    return PolicyController(policy, deterministic, **{"primitive_mask": False, "mask_config": bare, **kwargs})
 
 
 def load_pretrained_unshielded(deterministic: bool = True, **kwargs: Any) -> PolicyController:
-    """The shipped checkpoint without the shield: the bare network's decisions."""
-    return load_pretrained(deterministic, **{"shield": False, **kwargs})
+    """Deprecated alias of :func:`load_pretrained`: the shipped controller has had no shield since the
+    twenty-second campaign session. For the network alone use :func:`load_pretrained_bare`."""
+    warnings.warn("'mappo-unshielded' is now the same controller as 'mappo' (the shipped one has no shield); "
+                  "use 'mappo' for it, or 'mappo-bare' for the network alone", DeprecationWarning, stacklevel=2)
+    return load_pretrained(deterministic, **kwargs)
 
 
 def resolve_checkpoint(spec: str) -> Optional[Callable[..., PolicyController]]:
@@ -229,7 +249,7 @@ def resolve_checkpoint(spec: str) -> Optional[Callable[..., PolicyController]]:
 
 
 # `<spec>+shield` builds these with shield=True (the policy ranks the safe primitives by its own logits)
-for _f in (load_policy, load_pretrained, load_pretrained_unshielded):
+for _f in (load_policy, load_pretrained, load_pretrained_bare, load_pretrained_unshielded):
     _f.accepts_shield = True  # type: ignore[attr-defined]
 
 

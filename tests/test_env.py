@@ -121,7 +121,7 @@ def test_observations_lie_in_their_spaces_and_terms_sum(dynamics):
         assert set(rewards) == set(live)
         for a in live:
             t = infos[a]["reward_terms"]
-            assert set(t) == {"r_f", "r_t", "r_o", "r_s", "collision", "crash"}
+            assert set(t) == {"r_f", "r_t", "r_o", "r_s", "r_z", "collision", "crash"}
             assert sum(t.values()) == pytest.approx(rewards[a], rel=1e-12, abs=1e-12)
             assert infos[a] is not prev_infos.get(a)
         prev_infos = infos

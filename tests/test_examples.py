@@ -80,6 +80,19 @@ def test_train_mappo_obstacles_override_the_scenario(monkeypatch):
             train.parse()
 
 
+def test_train_mappo_lambda_z_reaches_the_reward_and_is_off_by_default(monkeypatch):
+    """--lambda-z sets RewardConfig.lambda_z of every training env (the formation-size term, not in eq. 8)."""
+    import pytest
+
+    pytest.importorskip("stable_baselines3")
+    train = _load_example(monkeypatch, "train_mappo")
+    for argv, weight in (([], 0.0), (["--lambda-z", "0.5"], 0.5)):
+        monkeypatch.setattr(sys, "argv", ["train_mappo.py", *argv])
+        env = train.make_env(train.Config(**{**train.parse().__dict__, "n_envs": 1, "dynamics": "kinematic"}))
+        assert env.get_attr("reward_config")[0].lambda_z == weight
+        env.close()
+
+
 def test_train_mappo_writes_tensorboard_events_and_resumes(monkeypatch, tmp_path):
     """--tensorboard DIR gives event files that TensorBoard's reader parses; --resume auto continues the count."""
     import importlib.util
@@ -138,6 +151,10 @@ def test_training_curves_have_labelled_axes_with_ticks(monkeypatch, tmp_path):
     labels = [(a.get_xlabel(), a.get_ylabel()) for a in fig.axes[:3]]
     assert labels == [("agent-steps", "mean episode return per agent"), ("agent-steps", "collision rate (%)"),
                       ("agent-steps", "tracking error (m)")]
+    fig = train.plot_curve(rows, tmp_path / "stages.png", marks=[(150, "stage b"), (250, "stage c")])
+    for ax in fig.axes[:3]:  # one dotted line and one label per stage, on every panel
+        assert sorted(line.get_xdata()[0] for line in ax.get_lines() if line.get_linestyle() == ":") == [150, 250]
+        assert [t.get_text().strip() for t in ax.texts] == ["stage b", "stage c"]
 
 
 def test_pretrain_imitation_mixes_scenarios_saves_its_samples_and_refits_them(monkeypatch, tmp_path):

@@ -1,5 +1,7 @@
 """MAPPO on the graph policy: log-prob consistency, ValueNorm, save/load, variable N, learning."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -227,6 +229,25 @@ def test_shipped_policy_runs_the_demo(tmp_path):
     assert (tmp_path / "policy_episode.mp4").stat().st_size > 0 and (tmp_path / "policy_episode_topdown.png").is_file()
 
 
+def test_shipped_controllers_are_the_network_with_its_mask_and_the_bare_network():
+    """`mappo` is what ships: the recorded mask with its brake and no shield; `mappo-bare` is the same weights
+    with no mask and no brake; the old `mappo-unshielded` name still builds `mappo`, with a DeprecationWarning."""
+    from gym_uav_formation.controllers import make_controller
+    from policies.controllers import PRETRAINED
+
+    shipped, bare = make_controller("mappo"), make_controller("mappo-bare")
+    assert shipped.primitive_mask and shipped.brake and not shipped.shield
+    assert shipped.mask_config == MAPPO.load(str(PRETRAINED), device="cpu").policy.mask_config
+    assert not bare.primitive_mask and not bare.brake and not bare.shield
+    assert dataclasses.replace(bare.mask_config, fallback_brake=True) == shipped.mask_config
+    for a, b in zip(shipped.policy.state_dict().values(), bare.policy.state_dict().values()):
+        assert torch.equal(a, b)  # the same weights
+    with pytest.warns(DeprecationWarning, match="mappo-bare"):
+        old = make_controller("mappo-unshielded")
+    assert old.primitive_mask and old.brake and not old.shield
+    assert make_controller("mappo+shield").shield
+
+
 def test_shielded_policy_picks_its_most_likely_safe_primitive():
     """On real observations in a dense field, the shielded choice is the argmax of the policy's
     logits over the primitives that primitive_clearance calls safe (an independent recomputation)."""
@@ -263,9 +284,9 @@ def test_shielded_policy_picks_its_most_likely_safe_primitive():
 
 
 def test_shipped_policy_beats_fly_at_target_on_collisions_and_keeps_the_target():
-    """The shipped checkpoint (with its shield, as the `mappo` controller deploys it), validation seed,
-    kinematic paper-medium: it touches far less than fly-at-target, whose UAVs all pile onto the target,
-    and it tracks the target."""
+    """The shipped controller (the network with its recorded mask and brake, no shield, as `mappo` deploys it),
+    validation seed, kinematic paper-medium: it touches far less than fly-at-target, whose UAVs all pile onto
+    the target, and it tracks the target."""
     from gym_uav_formation.controllers import make_controller
 
     def run(spec):

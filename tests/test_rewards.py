@@ -68,7 +68,7 @@ def test_weighted_terms_sum_to_total():
     pos, tgt, snap = _episode()
     cfg = RewardConfig(dt=0.05)
     out = compute_reward(pos, tgt, snap, TEMPLATE, FIELD, cfg, formation_error_fn=FE)
-    w = {"r_f": 1.0, "r_t": 1.5, "r_o": 2.0, "r_s": 0.1}
+    w = {"r_f": 1.0, "r_t": 1.5, "r_o": 2.0, "r_s": 0.1, "r_z": 0.0}
     assert cfg.weights == w
     total = np.zeros(5)
     for k in TERMS:
@@ -83,6 +83,7 @@ def test_weighted_terms_sum_to_total():
     assert out["num_samples"] == 12 and out["dt"] == 0.05 and out["sample"] == "planned"
     # team-level terms are shared by all agents
     assert np.all(out["r_f"] == out["r_f"][0]) and np.all(out["r_t"] == out["r_t"][0])
+    assert np.all(out["r_z"] == out["r_z"][0]) and out["r_z"][0] < 0  # the swarm is 1.3x the template
 
 
 def test_terms_against_independent_loops():
@@ -105,6 +106,13 @@ def test_terms_against_independent_loops():
                 d = min(d, math.hypot(x - cx, y - cy) - r)
             ro[i] -= math.exp(-d + d0) * dt
             rs[i] -= sum((snap[k, i, a] / scale) ** 2 for a in range(3)) * dt
+
+    def radius(points):
+        c = [sum(p[a] for p in points) / len(points) for a in range(3)]
+        return math.sqrt(sum(sum((p[a] - c[a]) ** 2 for a in range(3)) for p in points) / len(points))
+
+    rz = -sum(math.log(radius(pos[k]) / radius(TEMPLATE)) ** 2 for k in range(m)) * dt
+    np.testing.assert_allclose(out["r_z"], rz, rtol=1e-12)
     np.testing.assert_allclose(out["r_f"], rf, rtol=1e-12)
     np.testing.assert_allclose(out["r_t"], rt, rtol=1e-12)
     np.testing.assert_allclose(out["r_o"], ro, rtol=1e-12)
@@ -115,8 +123,11 @@ def test_terms_against_independent_loops():
 
     d = signed_distance(pos, FIELD, ground=False)
     out2 = compute_reward(pos, tgt, snap, None, None, cfg, formation_errors=f, distances=d)
-    for k in TERMS + ("total",):
+    for k in ("r_f", "r_t", "r_o", "r_s", "total"):  # r_z needs the template: 0 here, and lambda_z is 0
         np.testing.assert_allclose(out2[k], out[k], rtol=1e-12)
+    assert np.all(out2["r_z"] == 0.0)
+    with pytest.raises(ValueError, match="template"):
+        compute_reward(pos, tgt, snap, None, None, RewardConfig(lambda_z=1.0), formation_errors=f, distances=d)
 
 
 def test_perfect_swarm_scores_zero_and_ground_option():
@@ -280,3 +291,27 @@ def test_default_formation_module_matches_reference():
         pytest.skip("gym_uav_formation.formation does not export formation_error yet")
     ref = compute_reward(pos, tgt, snap, TEMPLATE, FIELD, formation_error_fn=ref_formation_error)
     np.testing.assert_allclose(out["total"], ref["total"], rtol=1e-10)
+
+
+def test_size_term_prices_the_size_ratio_alone():
+    """r_z: 0 at the template's size whatever its placement and rotation, the same cost for twice and half
+    the size (log ratio), growing with the ratio, finite for a collapsed swarm; lambda_z weighs it into total."""
+    from gym_uav_formation.rewards import rms_radius, size_term
+
+    rng = np.random.default_rng(3)
+    rot = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    moved = TEMPLATE @ rot.T + [4.0, -2.0, 1.5]
+    assert size_term(np.stack([moved] * 4), TEMPLATE, 0.1) == pytest.approx(0.0, abs=1e-15)
+    twice, half = size_term((TEMPLATE * 2.0)[None], TEMPLATE, 0.1), size_term((TEMPLATE * 0.5)[None], TEMPLATE, 0.1)
+    assert twice == pytest.approx(half) == pytest.approx(-math.log(2.0) ** 2 * 0.1)
+    assert size_term((TEMPLATE * 3.0)[None], TEMPLATE, 0.1) < twice
+    collapsed = size_term(np.zeros((1, 5, 3)), TEMPLATE, 0.1)
+    assert np.isfinite(collapsed) and collapsed == pytest.approx(-math.log(1e-3 / rms_radius(TEMPLATE)) ** 2 * 0.1)
+    assert size_term(np.zeros((2, 1, 3)), np.zeros((1, 3)), 0.1) == 0.0  # one UAV has no size
+    pos, tgt, snap = _episode(2)
+    base = compute_reward(pos, tgt, snap, TEMPLATE, FIELD, RewardConfig(), formation_error_fn=FE)
+    on = compute_reward(pos, tgt, snap, TEMPLATE, FIELD, RewardConfig(lambda_z=0.7), formation_error_fn=FE)
+    np.testing.assert_allclose(on["total"] - base["total"], 0.7 * base["r_z"], rtol=1e-12)
+    rng.shuffle(pos, axis=1)  # the size does not depend on which UAV is where
+    np.testing.assert_allclose(compute_reward(pos, tgt, snap, TEMPLATE, FIELD, RewardConfig(), formation_error_fn=FE)["r_z"],
+                               base["r_z"], rtol=1e-12)

@@ -18,7 +18,7 @@ from gym_uav_formation.estimation import TargetEstimator
 from gym_uav_formation.formation import FormationSchedule, conflict_intensity, formation_error_and_gradient, formation_error_percent
 from gym_uav_formation.metrics import EpisodeRecord, compute_metrics
 from gym_uav_formation.planning import TIMINGS, PrimitiveLibrary, RefinementBounds, plan_primitives, resolve_limits
-from gym_uav_formation.rewards import RewardConfig, compute_reward, sample_times
+from gym_uav_formation.rewards import TERMS, RewardConfig, compute_reward, sample_times
 from gym_uav_formation.sensing import SensorConfig, VoxelSensor, sensor_heading
 from gym_uav_formation.envs.scenarios import scenario_kwargs
 from gym_uav_formation.sim import World
@@ -90,7 +90,8 @@ class FormationTrackingEnv(ParallelEnv):
     the true target velocity (3) and the episode-time fraction (1).
 
     ## Rewards
-    Eq. 8 per agent, ``r_i = 1.0 r_f + 1.5 r_t + 2.0 r_o,i + 0.1 r_s,i`` sampled every 0.1 s along
+    Eq. 8 per agent, ``r_i = 1.0 r_f + 1.5 r_t + 2.0 r_o,i + 0.1 r_s,i`` (plus ``lambda_z r_z``, the
+    formation-size term that is not in the paper, with ``reward=RewardConfig(lambda_z=...)``; 0 by default) sampled every 0.1 s along
     the executed part of the planned quintic (``reward_sample="planned"``) or the flown states
     (``"flown"``): the formation error ``r_f`` and tracking ``r_t`` are team terms shared by every
     agent; the obstacle ``r_o`` and smoothness ``r_s`` terms are individual. Each UAV in contact with
@@ -536,10 +537,10 @@ class FormationTrackingEnv(ParallelEnv):
                              template[live] if live.sum() >= 2 else None, self.world.obstacles, cfg,
                              formation_errors=None if live.sum() >= 2 else np.zeros(len(positions)))
         terms = {}
-        for key in ("weighted_r_f", "weighted_r_t", "weighted_r_o", "weighted_r_s"):
+        for key in TERMS:
             full = np.zeros(self.num_uavs)
-            full[live] = out[key]
-            terms[key[len("weighted_"):]] = full
+            full[live] = out["weighted_" + key]
+            terms[key] = full
         terms["collision"] = -self.collision_penalty * contact_hit.astype(float)
         total = sum(terms.values())
         return total, terms
