@@ -293,8 +293,8 @@ def plot_curve(progress_csv: Path, out_png: Path) -> None:
     """The primitive accuracy of every cloning epoch, from bc_progress.csv (grey lines: DAgger rounds).
 
     ``python -c "import sys; sys.path.insert(0, 'examples'); import pretrain_imitation as p;
-    p.plot_curve(p.Path('policies/pretrained/bc_progress.csv'), p.Path('policies/pretrained/training_curve.png'))"``
-    redraws the shipped checkpoint's curve from its committed data.
+    p.plot_curve(p.Path('policies/pretrained/light_bc_progress.csv'), p.Path('light.png'))"`` draws the
+    light-encoder clone's from its committed data.
     """
     import csv
 

@@ -53,8 +53,8 @@ def lineage_rows(stages=STAGES, folder: Path = HERE) -> tuple[list[dict], list[t
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--csv", default=str(HERE.parent / "mappo_paper_medium_n6_progress.csv"))
-    ap.add_argument("--png", default=str(HERE.parent / "mappo_paper_medium_n6_curve.png"))
+    ap.add_argument("--csv", default=str(HERE.parent / "training_progress.csv"))
+    ap.add_argument("--png", default=str(HERE.parent / "training_curve.png"))
     args = ap.parse_args()
     rows, marks = lineage_rows()
     with open(args.csv, "w", newline="") as f:
