@@ -204,9 +204,9 @@ PRETRAINED = Path(__file__).resolve().parent / "pretrained" / "mappo_paper_mediu
 def load_pretrained(deterministic: bool = True, **kwargs: Any) -> PolicyController:
     """The controller shipped in ``policies/pretrained/`` (N = 6, full physics; its lineage: ``policies/pretrained/campaign``).
 
-    The network with the primitive mask it was trained with, brake included, both read from the
-    checkpoint's recorded :class:`~gym_uav_formation.action_mask.MaskConfig`: no shield and no
-    privileged input (``policies/pretrained/README.md``). ``kwargs`` go to :class:`PolicyController`
+    The network with the primitive mask it was trained with and the mask's fallback brake (added after
+    training), both read from the checkpoint's recorded :class:`~gym_uav_formation.action_mask.MaskConfig`:
+    no shield and no privileged input (``policies/pretrained/README.md``). ``kwargs`` go to :class:`PolicyController`
     (``torchscript=True``, ``shield=True`` for the old shield on top).
     """
     if not PRETRAINED.is_file():
