@@ -201,6 +201,12 @@ def load_policy(path: str | Path, deterministic: bool = True, **kwargs: Any) -> 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained" / "mappo_paper_medium_n6.zip"
 
 
+def _pretrained_path() -> Path:
+    if not PRETRAINED.is_file():
+        raise FileNotFoundError(f"no pretrained checkpoint at {PRETRAINED}")
+    return PRETRAINED
+
+
 def load_pretrained(deterministic: bool = True, **kwargs: Any) -> PolicyController:
     """The controller shipped in ``policies/pretrained/`` (N = 6, full physics; its lineage: ``policies/pretrained/campaign``).
 
@@ -209,18 +215,14 @@ def load_pretrained(deterministic: bool = True, **kwargs: Any) -> PolicyControll
     no shield and no privileged input (``policies/pretrained/README.md``). ``kwargs`` go to :class:`PolicyController`
     (``torchscript=True``, ``shield=True`` for the old shield on top).
     """
-    if not PRETRAINED.is_file():
-        raise FileNotFoundError(f"no pretrained checkpoint at {PRETRAINED}")
-    return load_policy(PRETRAINED, deterministic, **kwargs)
+    return load_policy(_pretrained_path(), deterministic, **kwargs)
 
 
 def load_pretrained_bare(deterministic: bool = True, **kwargs: Any) -> PolicyController:
     """The shipped network alone: no primitive mask, no brake, no shield (the bare row of the tables)."""
     from policies.mappo import MAPPO
 
-    if not PRETRAINED.is_file():
-        raise FileNotFoundError(f"no pretrained checkpoint at {PRETRAINED}")
-    policy = MAPPO.load(str(PRETRAINED), device="cpu").policy
+    policy = MAPPO.load(str(_pretrained_path()), device="cpu").policy
     config = getattr(policy, "mask_config", None)
     bare = dataclasses.replace(config, fallback_brake=False) if config is not None else None
     return PolicyController(policy, deterministic, **{"primitive_mask": False, "mask_config": bare, **kwargs})
