@@ -2,7 +2,7 @@
 
     python examples/reward_terms.py --controller iapf --scenario paper-medium --seeds 100-102
 
-Prints, per eq. 8 term, the first decision's value and the median, mean and 10th percentile
+Prints, per reward term (eq. 8's four and the optional size term ``r_z``, 0 unless ``--lambda-z``), the first decision's value and the median, mean and 10th percentile
 (the costly tail) over the later decisions, averaged over the live agents. With the paper's
 weights no term should swamp the others for a controller that tracks well, and the first,
 rest-to-rest decision should not be an outlier.
@@ -18,9 +18,7 @@ from _config import config_parser
 from gym_uav_formation.controllers import make_controller
 from gym_uav_formation.envs import FormationTrackingEnv
 from gym_uav_formation.harness.commands import parse_seeds
-from gym_uav_formation.rewards import RewardConfig
-
-TERMS = ("r_f", "r_t", "r_o", "r_s")
+from gym_uav_formation.rewards import TERMS, RewardConfig
 
 
 @dataclass
@@ -31,15 +29,17 @@ class Config:
     seeds: str = "100-102"
     lambda_s: float = 0.1  # the paper's weight
     snap_scale: float = 100.0  # RewardConfig's default (m/s^4); 1 = the paper's raw snap
+    lambda_z: float = 0.0  # the formation-size weight (RewardConfig.lambda_z; not in the paper, so 0)
 
 
 def make_env(cfg: Config) -> FormationTrackingEnv:
     return FormationTrackingEnv(cfg.scenario, dynamics=cfg.dynamics, sensing="analytic",
-                                reward=RewardConfig(lambda_s=cfg.lambda_s, snap_scale=cfg.snap_scale))
+                                reward=RewardConfig(lambda_s=cfg.lambda_s, snap_scale=cfg.snap_scale,
+                                                    lambda_z=cfg.lambda_z))
 
 
 def episode_terms(cfg: Config, seed: int) -> np.ndarray:
-    """(decisions, 4) weighted terms, mean over the live agents."""
+    """(decisions, len(TERMS)) weighted terms, mean over the live agents."""
     env = make_env(cfg)
     ctrl = make_controller(cfg.controller)
     obs, _ = env.reset(seed=seed)
@@ -58,7 +58,7 @@ def main(cfg: Config) -> dict:
     later = np.concatenate([t[1:] for t in per_seed])
     out = {}
     print(f"{cfg.controller} on {cfg.scenario} ({cfg.dynamics}), seeds {cfg.seeds}, lambda_s {cfg.lambda_s}, "
-          f"snap_scale {cfg.snap_scale} m/s^4; weighted terms per decision")
+          f"snap_scale {cfg.snap_scale} m/s^4, lambda_z {cfg.lambda_z}; weighted terms per decision")
     print("| term | first decision | median | mean | 10th percentile |\n|---|---:|---:|---:|---:|")
     for j, k in enumerate(TERMS):
         out[k] = dict(first=first[j], median=np.median(later[:, j]), mean=later[:, j].mean(),

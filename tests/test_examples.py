@@ -202,3 +202,16 @@ def _load_example(monkeypatch, name: str):
     monkeypatch.setitem(sys.modules, name, mod)  # dataclasses look their module up there
     spec.loader.exec_module(mod)
     return mod
+
+
+def test_reward_terms_example_prints_every_env_term(monkeypatch, capsys):
+    """The reward-scale check reads the env's own term list, the size term included (0 unless --lambda-z)."""
+    from gym_uav_formation.rewards import TERMS
+
+    script = _load_example(monkeypatch, "reward_terms")
+    off = script.main(script.Config(controller="fly-at-target", seeds="100"))
+    on = script.main(script.Config(controller="fly-at-target", seeds="100", lambda_z=1.0))
+    assert tuple(off) == TERMS and "r_z" in TERMS
+    assert off["r_z"]["mean"] == 0.0 and on["r_z"]["mean"] < 0.0
+    assert on["r_f"]["mean"] == off["r_f"]["mean"]  # the other terms do not depend on the size weight
+    assert "| r_z |" in capsys.readouterr().out
