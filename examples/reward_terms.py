@@ -2,8 +2,8 @@
 
     python examples/reward_terms.py --controller iapf --scenario paper-medium --seeds 100-102
 
-Prints, per reward term (eq. 8's four and the optional size term ``r_z``, 0 unless ``--lambda-z``), the first decision's value and the median, mean and 10th percentile
-(the costly tail) over the later decisions, averaged over the live agents. With the paper's
+Prints, per reward term (eq. 8's four and the optional size term ``r_z``, 0 unless ``--lambda-z``),
+the first decision's value and the median, mean and 10th percentile (the costly tail) over the later decisions, averaged over the live agents. With the paper's
 weights no term should swamp the others for a controller that tracks well, and the first,
 rest-to-rest decision should not be an outlier.
 """
