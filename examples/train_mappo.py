@@ -11,7 +11,9 @@ ValueNorm state included), <out>/progress*.csv (SB3's CSV logger, one file per c
   (``--resume <zip>`` any checkpoint) up to that total, so a long run is a sequence of chunks
   that each stop wherever the session does.
 - ``--init <zip>`` starts from another checkpoint's weights (e.g. the imitation warm start),
-  whatever its observation space; ``--critic-warmup`` then trains the critic alone at first.
+  whatever its observation space; ``--critic-warmup`` then trains the critic alone at first, and
+  ``--value-norm-restart`` restarts the checkpoint's ValueNorm statistics from the first rollout (the value
+  head rescaled so that its values are unchanged; ignored on ``--resume``).
   ``--init-logit-scale``/``--init-log-std`` shape that warm start (and an ``--anchor init`` teacher);
   a resumed model keeps its own, and a warning says so.
 - ``--mask-horizon``/``--mask-margin`` set the primitive mask the policy trains with; its
@@ -71,6 +73,7 @@ class Config:
     resume: str = ""  # a checkpoint to continue, or "auto": <out>/latest.zip when it exists
     init: str = ""  # start from this checkpoint's weights (its architecture; the optimizer starts fresh)
     critic_warmup: int = 0  # agent-steps at the start during which only the critic learns
+    value_norm_restart: bool = False  # a new run or --init: the first update restarts the ValueNorm statistics (MAPPO)
     actor_lr_scale: float = 1.0  # the actor and shared encoders learn at this times the learning rate
     critic_detach: bool = False  # the value loss does not train the shared observation encoders (a new run or --init)
     # with --init: sharpen the imitated policy for sampling; its deterministic actions stay the same.
@@ -253,11 +256,14 @@ def main(cfg: Config) -> Path:
     hyper = dict(n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs, learning_rate=cfg.learning_rate,
                  ent_coef=cfg.ent_coef, clip_range=cfg.clip_range, target_kl=cfg.target_kl or None, seed=cfg.seed + start,
                  learner_threads=cfg.learner_threads or None, critic_warmup=cfg.critic_warmup,
-                 actor_lr_scale=cfg.actor_lr_scale)
+                 actor_lr_scale=cfg.actor_lr_scale, value_norm_restart=cfg.value_norm_restart and not resume)
     anchor_zip = cfg.init if cfg.anchor == "init" else cfg.anchor
     if anchor_zip:
         teacher = warm_start(anchor_zip, env, hyper, cfg.init_logit_scale, cfg.init_log_std or None).policy
         hyper["anchor"] = AnchorPhase(teacher, cfg.anchor_learning_rate, cfg.anchor_epochs)
+    if resume and cfg.value_norm_restart:
+        warnings.warn(f"resuming {resume}: --value-norm-restart is ignored (the run's statistics were restarted, "
+                      "if at all, when it began)", stacklevel=1)
     if resume and (cfg.init_logit_scale != 1.0 or cfg.init_log_std):
         warnings.warn(f"resuming {resume}: --init-logit-scale and --init-log-std shape the --init warm start (and an "
                       "'init' anchor) only; the resumed model keeps its own logits and log-std", stacklevel=1)

@@ -47,6 +47,11 @@ class MAPPO(PPO):
       (not during the critic warm-up); it pulls the actor back towards its teacher (the warm start)
       and logs ``train/anchor_kl`` (before) and ``train/anchor_kl_after``. It is not saved with
       the model: a resumed run passes it again (``examples/train_mappo.py --anchor``).
+    - ``value_norm_restart`` (default off): the first update restarts the ValueNorm statistics from its
+      rollout's returns and rescales the value head so that the critic's de-normalized values are unchanged
+      (:meth:`policies.value_norm.ValueNorm.restart`), then clears itself (a checkpoint saved after it does not
+      restart again). For fine-tuning a checkpoint whose statistics come from returns long past; pair it with
+      ``critic_warmup``.
     - The policy records the training env's ``mask_config`` (:attr:`GraphMAPPOPolicy.mask_config`,
       saved with the checkpoint), also when a checkpoint is loaded onto a new env: the mask the
       policy is deployed with is the one it was last trained with.
@@ -54,7 +59,7 @@ class MAPPO(PPO):
 
     def __init__(self, env, policy=GraphMAPPOPolicy, *, learner_threads: Optional[int] = None,
                  compact_buffer: bool = True, critic_warmup: int = 0, actor_lr_scale: float = 1.0,
-                 anchor: Optional[AnchorPhase] = None, **kwargs: Any) -> None:
+                 anchor: Optional[AnchorPhase] = None, value_norm_restart: bool = False, **kwargs: Any) -> None:
         if not (0.0 < actor_lr_scale <= 1e3):
             raise ValueError(f"actor_lr_scale must be > 0, got {actor_lr_scale!r}")
         self.actor_lr_scale = float(actor_lr_scale)
@@ -62,6 +67,7 @@ class MAPPO(PPO):
         self.critic_warmup = int(critic_warmup)
         self.compact_buffer = compact_buffer
         self.anchor = anchor
+        self.value_norm_restart = bool(value_norm_restart)
         super().__init__(policy, env, **{**PAPER_DEFAULTS, **kwargs})
         self.initial_ratio_deviation = float("nan")
 
@@ -178,7 +184,12 @@ class MAPPO(PPO):
         if getattr(policy, "use_value_norm", False):
             buf = self.rollout_buffer
             norm = policy.value_normalizer
-            norm.update(torch.as_tensor(buf.returns, device=self.device))
+            returns = torch.as_tensor(buf.returns, device=self.device)
+            if getattr(self, "value_norm_restart", False):  # older checkpoints lack the attribute
+                norm.restart(returns, head=policy.value_net)
+                self.value_norm_restart = False
+            else:
+                norm.update(returns)
             mean, std = (float(v) for v in norm.stats())
             buf.returns = ((buf.returns - mean) / std).astype(np.float32)
             buf.values = ((buf.values - mean) / std).astype(np.float32)

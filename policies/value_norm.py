@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Optional
+
 import torch
 from torch import nn
 
@@ -28,6 +30,29 @@ class ValueNorm(nn.Module):
         self.running_mean.mul_(self.beta).add_(values.mean() * (1 - self.beta))
         self.running_mean_sq.mul_(self.beta).add_((values**2).mean() * (1 - self.beta))
         self.debiasing_term.mul_(self.beta).add_(1 - self.beta)
+
+    @torch.no_grad()
+    def restart(self, values: torch.Tensor, head: Optional[nn.Linear] = None) -> None:
+        """Forget the running statistics and start them again from ``values``, as a fresh ValueNorm after
+        one :meth:`update`.
+
+        With ``head``, the linear layer whose output this normalizer de-normalizes, its weights are rescaled so
+        that its de-normalized outputs stay the same (PopArt's output-preserving step, van Hasselt et al. 2016):
+        ``w' = w s / s'`` and ``b' = (s b + m - m') / s'`` for the old and new mean and std ``m, s`` and ``m', s'``.
+
+        Why: with ``beta`` near 1 the statistics weigh every update since the start of training about equally, so
+        a policy fine-tuned long after its first returns is normalized by them. The campaign's shipped checkpoint
+        carries a std of 158 where its own returns in one rollout spread by 8-19, so the value targets PPO fits
+        vary by about 0.05 (``policies/pretrained/campaign/README.md``).
+        """
+        old_mean, old_std = self.stats()
+        for buf in (self.running_mean, self.running_mean_sq, self.debiasing_term):
+            buf.zero_()
+        self.update(values)
+        if head is not None:
+            new_mean, new_std = self.stats()
+            head.weight.mul_(old_std / new_std)
+            head.bias.mul_(old_std).add_(old_mean - new_mean).div_(new_std)
 
     def normalize(self, values: torch.Tensor) -> torch.Tensor:
         mean, std = self.stats()

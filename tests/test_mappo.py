@@ -42,6 +42,50 @@ def test_value_norm_round_trip_and_statistics():
     torch.testing.assert_close(vn.denormalize(vn.normalize(x)), x)
 
 
+def test_value_norm_restart_is_a_fresh_normalizer_and_keeps_the_heads_denormalized_outputs():
+    torch.manual_seed(0)
+    vn = ValueNorm()
+    for _ in range(50):  # a long history of returns unlike the new ones
+        vn.update(torch.randn(500) * 158.0 - 70.0)
+    head = torch.nn.Linear(8, 1)
+    h = torch.randn(32, 8)
+    with torch.no_grad():
+        before = vn.denormalize(head(h))
+    new = torch.randn(3000) * 8.0 - 65.0
+    vn.restart(new, head=head)
+    fresh = ValueNorm()
+    fresh.update(new)
+    torch.testing.assert_close(torch.stack(vn.stats()), torch.stack(fresh.stats()))
+    mean, std = vn.stats()
+    assert float(mean) == pytest.approx(float(new.mean()), rel=1e-5)
+    assert float(std) == pytest.approx(float(new.std(unbiased=False)), rel=1e-4)
+    with torch.no_grad():
+        torch.testing.assert_close(vn.denormalize(head(h)), before, rtol=1e-5, atol=1e-3)
+    vn.restart(new)  # without a head only the statistics change
+    torch.testing.assert_close(torch.stack(vn.stats()), torch.stack(fresh.stats()))
+
+
+@pytest.mark.parametrize("restart", [False, True])
+def test_mappo_value_norm_restart_fires_once_on_the_first_update(tmp_path, restart):
+    venv = make_formation_vec_env(1, seed=0, **EASY)
+    model = MAPPO(venv, n_steps=16, batch_size=24, n_epochs=1, seed=0, value_norm_restart=restart)
+    norm = model.policy.value_normalizer
+    for _ in range(20):
+        norm.update(torch.full((10,), 500.0))  # stale statistics, far from this env's returns
+    model.learn(16)
+    mean, std = (float(v) for v in norm.stats())
+    returns = model.rollout_buffer.returns * std + mean  # the update normalized them with these statistics
+    if restart:
+        assert mean == pytest.approx(float(returns.mean()), rel=1e-4, abs=1e-4) and model.value_norm_restart is False
+        assert std == pytest.approx(float(returns.std()), rel=1e-3)
+    else:
+        assert mean > 400.0  # the history dominates
+    model.save(tmp_path / "m.zip")
+    loaded = MAPPO.load(tmp_path / "m.zip", env=venv, device="cpu")
+    assert loaded.value_norm_restart is False
+    venv.close()
+
+
 def test_first_epoch_ratios_are_one_with_voxels():
     venv = make_formation_vec_env(1, seed=0, **{**EASY, "sensing": "analytic", "obstacles": "low"})
     model = MAPPO(venv, n_steps=16, batch_size=24, n_epochs=1, seed=0)
