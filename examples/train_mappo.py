@@ -12,8 +12,8 @@ ValueNorm state included), <out>/progress*.csv (SB3's CSV logger, one file per c
   that each stop wherever the session does.
 - ``--init <zip>`` starts from another checkpoint's weights (e.g. the imitation warm start),
   whatever its observation space; ``--critic-warmup`` then trains the critic alone at first, and
-  ``--value-norm-restart`` restarts the checkpoint's ValueNorm statistics from the first rollout (the value
-  head rescaled so that its values are unchanged; ignored on ``--resume``).
+  ``--value-norm-restart keep-weights`` (or ``keep-values``: the value head rescaled so that its values are
+  unchanged) restarts the checkpoint's ValueNorm statistics from the first rollout (ignored on ``--resume``).
   ``--init-logit-scale``/``--init-log-std`` shape that warm start (and an ``--anchor init`` teacher);
   a resumed model keeps its own, and a warning says so.
 - ``--mask-horizon``/``--mask-margin`` set the primitive mask the policy trains with; its
@@ -73,7 +73,7 @@ class Config:
     resume: str = ""  # a checkpoint to continue, or "auto": <out>/latest.zip when it exists
     init: str = ""  # start from this checkpoint's weights (its architecture; the optimizer starts fresh)
     critic_warmup: int = 0  # agent-steps at the start during which only the critic learns
-    value_norm_restart: bool = False  # a new run or --init: the first update restarts the ValueNorm statistics (MAPPO)
+    value_norm_restart: str = ""  # a new run or --init: "keep-values" or "keep-weights" restarts the ValueNorm statistics at the first update (MAPPO)
     actor_lr_scale: float = 1.0  # the actor and shared encoders learn at this times the learning rate
     critic_detach: bool = False  # the value loss does not train the shared observation encoders (a new run or --init)
     # with --init: sharpen the imitated policy for sampling; its deterministic actions stay the same.
@@ -256,7 +256,7 @@ def main(cfg: Config) -> Path:
     hyper = dict(n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs, learning_rate=cfg.learning_rate,
                  ent_coef=cfg.ent_coef, clip_range=cfg.clip_range, target_kl=cfg.target_kl or None, seed=cfg.seed + start,
                  learner_threads=cfg.learner_threads or None, critic_warmup=cfg.critic_warmup,
-                 actor_lr_scale=cfg.actor_lr_scale, value_norm_restart=cfg.value_norm_restart and not resume)
+                 actor_lr_scale=cfg.actor_lr_scale, value_norm_restart="" if resume else cfg.value_norm_restart)
     anchor_zip = cfg.init if cfg.anchor == "init" else cfg.anchor
     if anchor_zip:
         teacher = warm_start(anchor_zip, env, hyper, cfg.init_logit_scale, cfg.init_log_std or None).policy

@@ -18,6 +18,8 @@ from policies.rollout_buffer import CompactDictRolloutBuffer
 PAPER_DEFAULTS: dict[str, Any] = dict(gamma=0.99, gae_lambda=0.95, learning_rate=3e-4, clip_range=0.2, ent_coef=0.01,
                                       max_grad_norm=10.0, n_epochs=5, vf_coef=1.0)
 
+VALUE_NORM_RESTARTS = ("", "keep-values", "keep-weights")
+
 
 class MAPPO(PPO):
     """PPO, subclassed only where MAPPO needs it.
@@ -47,11 +49,15 @@ class MAPPO(PPO):
       (not during the critic warm-up); it pulls the actor back towards its teacher (the warm start)
       and logs ``train/anchor_kl`` (before) and ``train/anchor_kl_after``. It is not saved with
       the model: a resumed run passes it again (``examples/train_mappo.py --anchor``).
-    - ``value_norm_restart`` (default off): the first update restarts the ValueNorm statistics from its
-      rollout's returns and rescales the value head so that the critic's de-normalized values are unchanged
-      (:meth:`policies.value_norm.ValueNorm.restart`), then clears itself (a checkpoint saved after it does not
-      restart again). For fine-tuning a checkpoint whose statistics come from returns long past; pair it with
-      ``critic_warmup``.
+    - ``value_norm_restart`` (default ``""``, off): the first update restarts the ValueNorm statistics from
+      its rollout's returns (:meth:`policies.value_norm.ValueNorm.restart`), then clears itself (a checkpoint
+      saved after it does not restart again). ``"keep-values"`` rescales the value head so that the critic's
+      de-normalized values are unchanged (PopArt); ``"keep-weights"`` leaves the head as it is, so its values
+      move to the new mean and their spread shrinks or grows with the new std. For fine-tuning a checkpoint
+      whose statistics come from returns long past; pair it with ``critic_warmup``. Why two: the shipped
+      checkpoint's critic is mostly noise on its own policy's returns (values spread 40 against the returns' 8-19,
+      ``policies/pretrained/campaign/critic_diagnostic.md``); keeping its values keeps that noise, keeping its
+      weights shrinks it by the ratio of the stds.
     - The policy records the training env's ``mask_config`` (:attr:`GraphMAPPOPolicy.mask_config`,
       saved with the checkpoint), also when a checkpoint is loaded onto a new env: the mask the
       policy is deployed with is the one it was last trained with.
@@ -59,7 +65,7 @@ class MAPPO(PPO):
 
     def __init__(self, env, policy=GraphMAPPOPolicy, *, learner_threads: Optional[int] = None,
                  compact_buffer: bool = True, critic_warmup: int = 0, actor_lr_scale: float = 1.0,
-                 anchor: Optional[AnchorPhase] = None, value_norm_restart: bool = False, **kwargs: Any) -> None:
+                 anchor: Optional[AnchorPhase] = None, value_norm_restart: str = "", **kwargs: Any) -> None:
         if not (0.0 < actor_lr_scale <= 1e3):
             raise ValueError(f"actor_lr_scale must be > 0, got {actor_lr_scale!r}")
         self.actor_lr_scale = float(actor_lr_scale)
@@ -67,7 +73,9 @@ class MAPPO(PPO):
         self.critic_warmup = int(critic_warmup)
         self.compact_buffer = compact_buffer
         self.anchor = anchor
-        self.value_norm_restart = bool(value_norm_restart)
+        if value_norm_restart not in VALUE_NORM_RESTARTS:
+            raise ValueError(f"value_norm_restart must be one of {VALUE_NORM_RESTARTS}, got {value_norm_restart!r}")
+        self.value_norm_restart = value_norm_restart
         super().__init__(policy, env, **{**PAPER_DEFAULTS, **kwargs})
         self.initial_ratio_deviation = float("nan")
 
@@ -185,9 +193,10 @@ class MAPPO(PPO):
             buf = self.rollout_buffer
             norm = policy.value_normalizer
             returns = torch.as_tensor(buf.returns, device=self.device)
-            if getattr(self, "value_norm_restart", False):  # older checkpoints lack the attribute
-                norm.restart(returns, head=policy.value_net)
-                self.value_norm_restart = False
+            restart = getattr(self, "value_norm_restart", "")  # older checkpoints lack the attribute
+            if restart:
+                norm.restart(returns, head=policy.value_net if restart == "keep-values" else None)
+                self.value_norm_restart = ""
             else:
                 norm.update(returns)
             mean, std = (float(v) for v in norm.stats())

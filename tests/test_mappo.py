@@ -65,7 +65,7 @@ def test_value_norm_restart_is_a_fresh_normalizer_and_keeps_the_heads_denormaliz
     torch.testing.assert_close(torch.stack(vn.stats()), torch.stack(fresh.stats()))
 
 
-@pytest.mark.parametrize("restart", [False, True])
+@pytest.mark.parametrize("restart", ["", "keep-values", "keep-weights"])
 def test_mappo_value_norm_restart_fires_once_on_the_first_update(tmp_path, restart):
     venv = make_formation_vec_env(1, seed=0, **EASY)
     model = MAPPO(venv, n_steps=16, batch_size=24, n_epochs=1, seed=0, value_norm_restart=restart)
@@ -76,14 +76,16 @@ def test_mappo_value_norm_restart_fires_once_on_the_first_update(tmp_path, resta
     mean, std = (float(v) for v in norm.stats())
     returns = model.rollout_buffer.returns * std + mean  # the update normalized them with these statistics
     if restart:
-        assert mean == pytest.approx(float(returns.mean()), rel=1e-4, abs=1e-4) and model.value_norm_restart is False
+        assert mean == pytest.approx(float(returns.mean()), rel=1e-4, abs=1e-4) and model.value_norm_restart == ""
         assert std == pytest.approx(float(returns.std()), rel=1e-3)
     else:
         assert mean > 400.0  # the history dominates
     model.save(tmp_path / "m.zip")
     loaded = MAPPO.load(tmp_path / "m.zip", env=venv, device="cpu")
-    assert loaded.value_norm_restart is False
+    assert loaded.value_norm_restart == ""
     venv.close()
+    with pytest.raises(ValueError, match="value_norm_restart"):
+        MAPPO(venv, n_steps=16, batch_size=24, value_norm_restart="yes")
 
 
 def test_first_epoch_ratios_are_one_with_voxels():
