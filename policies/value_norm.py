@@ -43,7 +43,7 @@ class ValueNorm(nn.Module):
         Why: with ``beta`` near 1 the statistics weigh every update since the start of training about equally, so
         a policy fine-tuned long after its first returns is normalized by them. The campaign's shipped checkpoint
         carries a std of 158 where its own returns in one rollout spread by 8-19, so the value targets PPO fits
-        vary by about 0.05 (``policies/pretrained/campaign/README.md``).
+        vary by only 0.05-0.12 (``policies/pretrained/campaign/critic_diagnostic.md``).
         """
         old_mean, old_std = self.stats()
         for buf in (self.running_mean, self.running_mean_sq, self.debiasing_term):
