@@ -37,8 +37,8 @@ def live_observations(checkpoint: str, decisions: int = 40):
     4th decision, and the env that made them (still open: the timed controllers are reset with it)."""
     from gym_uav_formation.envs import FormationTrackingEnv
 
-    env = FormationTrackingEnv("paper-medium", num_uavs=6, dynamics="pybullet", max_steps=decisions)
     ctrl = load_policy(checkpoint, primitive_mask=True)
+    env = FormationTrackingEnv("paper-medium", num_uavs=6, dynamics="pybullet", max_steps=decisions, **ctrl.env_kwargs)
     obs, _ = env.reset(seed=100)
     ctrl.reset({"env": env})
     out = []

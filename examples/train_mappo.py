@@ -93,6 +93,9 @@ class Config:
     progress: bool = False  # SB3's progress bar
     lambda_s: float = 0.1  # the paper's smoothness weight, on the snap in units of RewardConfig.snap_scale (100 m/s^4)
     lambda_z: float = 0.0  # formation-size weight (RewardConfig.lambda_z): not in the paper's eq. 8, so 0 by default
+    # the size error's weight in the observed guidance gradient (the env's guidance_size_weight; the policy
+    # records it and deploys with it): not in the paper, whose Laplacian gradient carries no size, so 0
+    guidance_size_weight: float = 0.0
     ent_coef: float = 0.01
     # kinematic bodies pass through cylinders, full physics flips the Crazyflie on any touch: with
     # collision_terminates the kinematic env ends a UAV at its first contact, as pybullet does
@@ -136,7 +139,8 @@ def make_env(cfg: Config, seed: Optional[int] = None):
                                   num_uavs=cfg.num_uavs, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s, lambda_z=cfg.lambda_z),
                                   collision_terminates=cfg.collision_terminates, collision_penalty=cfg.collision_penalty,
                                   crash_penalty=cfg.crash_penalty,
-                                  mask_config=mask_config(cfg), **obstacles_spec(cfg))
+                                  mask_config=mask_config(cfg), guidance_size_weight=cfg.guidance_size_weight,
+                                  **obstacles_spec(cfg))
 
 
 def resume_path(cfg: Config) -> str:

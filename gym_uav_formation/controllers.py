@@ -6,7 +6,10 @@ A *controller* drives every UAV of a :class:`~gym_uav_formation.envs.FormationTr
   ``env_info = {"env", "num_uavs", "agents", "scenario", "seed", "dynamics"}`` (``env`` gives
   privileged state, e.g. the formation template and the obstacle map, to classical baselines);
 - ``act(observations) -> actions``: ``{agent: obs}`` of the live agents to
-  ``{agent: {"primitive": int in [0, 15), "refine": (9,) in [-1, 1]}}``.
+  ``{agent: {"primitive": int in [0, 15), "refine": (9,) in [-1, 1]}}``;
+- optionally ``env_kwargs``: a dict of env keywords the controller needs in the envs it flies (the
+  shipped policy's ``guidance_size_weight``). The harness builds its envs with them, under the
+  caller's own ``env_kwargs``; :func:`controller_env_kwargs` reads it.
 
 :func:`make_controller` builds one from a *spec*:
 
@@ -55,7 +58,7 @@ import numpy as np
 
 __all__ = ["Controller", "BUILTIN", "ENTRY_POINT_GROUP", "CHECKPOINT_GROUP", "available_controllers", "checkpoint_resolvers",
            "controller_sources",
-           "resolve_spec", "make_controller", "checked_act", "controller_name"]
+           "resolve_spec", "make_controller", "checked_act", "controller_name", "controller_env_kwargs"]
 
 ENTRY_POINT_GROUP = "gym_uav_formation.controllers"
 CHECKPOINT_GROUP = "gym_uav_formation.checkpoints"
@@ -190,6 +193,17 @@ def resolve_spec(spec: str) -> Any:
 
 def _has_protocol(obj: Any) -> bool:
     return callable(getattr(obj, "reset", None)) and callable(getattr(obj, "act", None))
+
+
+def controller_env_kwargs(ctrl: Any) -> dict:
+    """The env keywords a controller asks for (its ``env_kwargs`` attribute, or of the controller it
+    wraps as ``inner``); ``{}`` for one that asks for none."""
+    kw = getattr(ctrl, "env_kwargs", None)
+    if kw is None and getattr(ctrl, "inner", None) is not None:
+        return controller_env_kwargs(ctrl.inner)
+    if kw is not None and not isinstance(kw, dict):
+        raise TypeError(f"a controller's env_kwargs must be a dict, got {type(kw).__name__}")
+    return dict(kw or {})
 
 
 def make_controller(spec: str, **kwargs: Any) -> Controller:

@@ -80,6 +80,7 @@ from typing import Callable, Dict, Optional, Tuple, Union
 import numpy as np
 
 from gym_uav_formation.distance import signed_distance
+from gym_uav_formation.formation.size import rms_radius, size_error
 from gym_uav_formation.sim.obstacles import CylinderField
 
 __all__ = [
@@ -266,27 +267,15 @@ def smoothness_term(snap: np.ndarray, dt: float, scale: float = 1.0) -> np.ndarr
     return -np.einsum("knd,knd->n", s, s) * dt
 
 
-def rms_radius(points: np.ndarray) -> np.ndarray:
-    """RMS distance of the ``N`` points from their centroid, ``(..., N, 3) -> (...)`` (m)."""
-    p = np.asarray(points, dtype=np.float64)
-    c = p - p.mean(axis=-2, keepdims=True)
-    return np.sqrt(np.einsum("...nd,...nd->...", c, c) / p.shape[-2])
-
-
 def size_term(positions: np.ndarray, template: np.ndarray, dt: float, floor: float = 1e-3) -> float:
-    """``r_z = -sum_k log(R(P_k) / R(O_k))^2 dt`` (s), ``R`` = :func:`rms_radius`.
+    """``r_z = -sum_k log(R(P_k) / R(O_k))^2 dt`` (s), ``R`` = :func:`~gym_uav_formation.formation.size.rms_radius`.
 
     ``positions`` ``(M, N, 3)``; ``template`` ``(N, 3)`` or ``(M, N, 3)``. Both radii are floored at
     ``floor`` metres (a collapsed swarm costs ``log(floor / R(O))^2`` per second, not infinity); a
-    template of one point (or coincident ones) gives 0.
+    template of one point (or coincident ones) gives 0. The integrand is
+    :func:`~gym_uav_formation.formation.size.size_error`.
     """
-    pos = np.asarray(positions, dtype=np.float64)
-    tpl = np.asarray(template, dtype=np.float64)
-    r_tpl = rms_radius(tpl)
-    if np.all(r_tpl < floor):
-        return 0.0
-    ratio = np.maximum(rms_radius(pos), floor) / np.maximum(r_tpl, floor)
-    return -float(np.sum(np.log(ratio) ** 2)) * dt
+    return -float(np.sum(size_error(positions, template, floor))) * dt
 
 
 def compute_reward(

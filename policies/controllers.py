@@ -90,13 +90,29 @@ class PolicyController:
         self._plan: dict = {}  # the env's planning keywords for the shield, set by reset
         self._set_mask_semantics(None)
 
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """:class:`~gym_uav_formation.envs.FormationTrackingEnv` keywords this controller flies with: the
+        policy's recorded ``guidance_size_weight`` where it is not 0. The harness
+        (:func:`gym_uav_formation.harness.evaluate.run_episode_job`) builds its envs with them; other
+        callers pass them to the env themselves."""
+        weight = float(getattr(self.policy, "guidance_size_weight", 0.0))
+        return {"guidance_size_weight": weight} if weight else {}
+
     def reset(self, env_info: Optional[dict] = None) -> None:
         self.interventions = 0
         if self.shield:  # the shield plans with the env's action semantics
             from gym_uav_formation.shield import env_planning
 
             self._plan = env_planning(env_info)
-        self._set_mask_semantics((env_info or {}).get("env"))
+        env = (env_info or {}).get("env")
+        self._set_mask_semantics(env)
+        want = float(getattr(self.policy, "guidance_size_weight", 0.0))
+        have = getattr(env, "guidance_size_weight", None)
+        if have is not None and float(have) != want:
+            # the observation itself differs (the guidance gradient); it cannot be corrected from here
+            warnings.warn(f"this policy flies with guidance_size_weight={want} but the env has {float(have)}: "
+                          f"build the env with controller.env_kwargs ({self.env_kwargs})", RuntimeWarning, stacklevel=2)
 
     def _set_mask_semantics(self, env) -> None:
         """The keywords of masks computed here (the env's action semantics, this controller's config)

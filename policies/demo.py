@@ -22,7 +22,8 @@ def run_policy_demo(out: str = "outputs", seed: int = 0, scenario: str = "paper-
 
     torch.set_num_threads(1)
     controller = load_pretrained()
-    env = FormationTrackingEnv(scenario, dynamics=dynamics, max_steps=max_steps, render_mode="rgb_array", render_size=(480, 360))
+    env = FormationTrackingEnv(scenario, dynamics=dynamics, max_steps=max_steps, render_mode="rgb_array", render_size=(480, 360),
+                               **controller.env_kwargs)  # the env settings the policy flies with
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     controller.reset({"env": env})

@@ -60,7 +60,8 @@ class MAPPO(PPO):
       weights shrinks it by the ratio of the stds.
     - The policy records the training env's ``mask_config`` (:attr:`GraphMAPPOPolicy.mask_config`,
       saved with the checkpoint), also when a checkpoint is loaded onto a new env: the mask the
-      policy is deployed with is the one it was last trained with.
+      policy is deployed with is the one it was last trained with. The same for the env's
+      ``guidance_size_weight`` (:attr:`GraphMAPPOPolicy.guidance_size_weight`).
     """
 
     def __init__(self, env, policy=GraphMAPPOPolicy, *, learner_threads: Optional[int] = None,
@@ -91,6 +92,13 @@ class MAPPO(PPO):
                 config = self.policy.mask_config
             self.policy.mask_config = config  # saved through policy_kwargs, which SB3 stores in the zip
             self.policy_kwargs = {**self.policy_kwargs, "mask_config": mask_config_fields(config)}
+        if self.env is not None:
+            try:
+                weight = float(self.env.get_attr("guidance_size_weight", [0])[0])
+            except AttributeError:  # an env without the attribute: keep what the policy has
+                weight = self.policy.guidance_size_weight
+            self.policy.guidance_size_weight = weight
+            self.policy_kwargs = {**self.policy_kwargs, "guidance_size_weight": weight}
         if getattr(self, "actor_lr_scale", 1.0) != 1.0:
             critic = self.critic_parameters()
             ids = {id(p) for p in critic}

@@ -279,6 +279,9 @@ def test_bad_actions_raise_and_reach_nothing():
     ({"sensing": "sonar"}, "sensing"),
     ({"measurement_noise": -1.0}, ">= 0"),
     ({"formation": "tetrahedron", "num_uavs": 5}, "tetrahedron"),
+    ({"guidance_size_weight": -0.1}, "guidance_size_weight"),
+    ({"guidance_size_weight": float("nan")}, "guidance_size_weight"),
+    ({"guidance_size_weight": True}, "guidance_size_weight"),
 ])
 def test_impossible_configurations(kwargs, msg):
     with pytest.raises(ValueError, match=msg):
@@ -308,6 +311,31 @@ def test_scenarios(scenario, n):
     assert env.observation_space("uav_0")["nodes"].shape[0] >= n
     env.step(straight(env))
     env.close()
+
+
+def test_guidance_size_weight_adds_the_size_gradient_to_the_observed_gradient():
+    from gym_uav_formation.formation import formation_gradient, size_error_and_gradient
+
+    plain = FormationTrackingEnv(num_uavs=4, **FAST)
+    sized = FormationTrackingEnv(num_uavs=4, guidance_size_weight=0.5, **FAST)
+    o_plain, _ = plain.reset(seed=3)
+    o_sized, _ = sized.reset(seed=3)
+    for _ in range(3):  # the same actions: the size weight changes what is observed, not the flight
+        o_plain = plain.step(straight(plain))[0]
+        o_sized = sized.step(straight(sized))[0]
+    pos, tpl = sized.world.state.pos, sized.schedule.template_at(sized.time)
+    np.testing.assert_array_equal(pos, plain.world.state.pos)
+    lap, size = formation_gradient(pos, tpl), size_error_and_gradient(pos, tpl)[1]
+    np.testing.assert_allclose(plain.formation_gradient(), lap)
+    np.testing.assert_allclose(sized.formation_gradient(), lap + 0.5 * size)
+    for a in sized.agents:  # the same vectors, rotated into the heading frame: the norms match
+        g_plain, g_sized = o_plain[a]["self"][9:12], o_sized[a]["self"][9:12]
+        i = sized.agent_index[a]
+        assert np.linalg.norm(g_plain) == pytest.approx(np.linalg.norm(lap[i]), rel=1e-5, abs=1e-7)
+        assert np.linalg.norm(g_sized) == pytest.approx(np.linalg.norm(lap[i] + 0.5 * size[i]), rel=1e-5, abs=1e-7)
+        np.testing.assert_array_equal(o_plain[a]["nodes"][:, :6], o_sized[a]["nodes"][:, :6])
+    plain.close()
+    sized.close()
 
 
 def test_switching_schedule_changes_the_template():

@@ -1,6 +1,8 @@
 """MAPPO on the graph policy: log-prob consistency, ValueNorm, save/load, variable N, learning."""
 
 import dataclasses
+import types
+import warnings
 
 import numpy as np
 import pytest
@@ -9,6 +11,7 @@ import torch
 from gym_uav_formation.envs import FormationTrackingEnv
 from policies.controllers import FlyAtTargetController, PolicyController, RandomController, load_policy
 from policies.mappo import MAPPO
+from policies.policy import GraphMAPPOPolicy
 from policies.value_norm import ValueNorm
 from policies.vec_env import make_formation_vec_env
 
@@ -393,6 +396,53 @@ def test_checkpoints_record_the_training_mask_and_deployment_computes_it(tmp_pat
         as_mask_config(2.0)
     with pytest.raises(TypeError, match="mask_config"):
         load_policy(tmp_path / "m.zip", mask_config={"horizon": 2.0})
+
+
+def test_checkpoints_record_the_guidance_size_weight_and_the_harness_flies_with_it(tmp_path):
+    from gym_uav_formation.controllers import controller_env_kwargs
+    from gym_uav_formation.harness.evaluate import EvalConfig, run_episode_job
+
+    env_kw = {**EASY, "num_uavs": 3, "max_steps": 4}
+    venv = make_formation_vec_env(1, seed=0, **env_kw, guidance_size_weight=0.25)
+    model = MAPPO(venv, n_steps=8, batch_size=24, n_epochs=1, seed=0)
+    assert model.policy.guidance_size_weight == 0.25  # taken from the training env
+    model.save(tmp_path / "g.zip")
+    venv.close()
+    ctrl = load_policy(tmp_path / "g.zip")
+    assert ctrl.env_kwargs == {"guidance_size_weight": 0.25} == controller_env_kwargs(ctrl)
+
+    plain = FormationTrackingEnv(**env_kw)
+    plain.reset(seed=1)
+    with pytest.warns(RuntimeWarning, match="guidance_size_weight=0.25"):
+        ctrl.reset({"env": plain})  # the observation differs, and the controller cannot mend it: it says so
+    plain.close()
+    sized = FormationTrackingEnv(**env_kw, **ctrl.env_kwargs)
+    sized.reset(seed=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ctrl.reset({"env": sized})
+    sized.close()
+
+    # the harness builds the env with the controller's keywords (the caller's own win)
+    cfg = EvalConfig(scenario=EASY["scenario"], controller=str(tmp_path / "g.zip"), seeds=[2], num_uavs=3,
+                     dynamics=EASY["dynamics"], max_steps=2, workers=1,
+                     env_kwargs={k: v for k, v in env_kw.items() if k not in ("scenario", "num_uavs", "dynamics", "max_steps")})
+    seen = []
+    orig = FormationTrackingEnv.formation_gradient
+    try:
+        FormationTrackingEnv.formation_gradient = lambda self: (seen.append(self.guidance_size_weight), orig(self))[1]
+        run_episode_job(cfg, 2)
+        assert seen and set(seen) == {0.25}
+        seen.clear()
+        with pytest.warns(RuntimeWarning, match="guidance_size_weight"):  # told otherwise: it flies as told, and warns
+            run_episode_job(dataclasses.replace(cfg, env_kwargs={**cfg.env_kwargs, "guidance_size_weight": 0.0}), 2)
+        assert seen and set(seen) == {0.0}
+    finally:
+        FormationTrackingEnv.formation_gradient = orig
+    with pytest.raises(ValueError, match="guidance_size_weight"):
+        GraphMAPPOPolicy(model.observation_space, model.action_space, lambda _: 1e-4, guidance_size_weight=-1.0)
+    with pytest.raises(TypeError, match="env_kwargs"):
+        controller_env_kwargs(types.SimpleNamespace(env_kwargs=[("guidance_size_weight", 1.0)]))
 
 
 def test_from_weights_keeps_the_runs_progress_only_when_asked(tmp_path):

@@ -16,6 +16,7 @@ from gym_uav_formation.action_mask import (MaskConfig, boxed_in, brake_where_box
 from gym_uav_formation.distance import signed_distance
 from gym_uav_formation.estimation import TargetEstimator
 from gym_uav_formation.formation import FormationSchedule, conflict_intensity, formation_error_and_gradient, formation_error_percent
+from gym_uav_formation.formation.size import size_error_and_gradient
 from gym_uav_formation.metrics import EpisodeRecord, compute_metrics
 from gym_uav_formation.planning import TIMINGS, PrimitiveLibrary, RefinementBounds, plan_primitives, resolve_limits
 from gym_uav_formation.rewards import TERMS, RewardConfig, compute_reward, sample_times
@@ -134,6 +135,8 @@ class FormationTrackingEnv(ParallelEnv):
         obstacle_density: Optional[str] = None,
         formation: Optional[FormationSpec] = None,
         formation_spacing: float = 2.0,
+        guidance_size_weight: float = 0.0,
+        guidance_size_scale: float = 1.0,
         target: Optional[Union[str, TargetMotion]] = None,
         target_kwargs: Optional[dict] = None,
         measurement_noise: float = 0.0,
@@ -174,6 +177,12 @@ class FormationTrackingEnv(ParallelEnv):
             formation: shape name (``make_shape``), ``"word:ICRA"``, an (N, 3) template, or a schedule
                 ``[(t0, shape), (t1, shape), ...]`` switching at those times (s).
             formation_spacing: neighbour spacing of named shapes (m).
+            guidance_size_weight: weight ``w`` of the size error in the observed guidance gradient:
+                ``grad f_i + w dz/dp_i`` with ``z = log(R / R(O))^2``
+                (:func:`~gym_uav_formation.formation.size.size_error_and_gradient`). 0 (default) is the paper's
+                scale-invariant Laplacian gradient, which carries no size information.
+            guidance_size_scale: the size that term asks for, as a multiple ``k`` of the template's RMS radius:
+                ``z = log(R / (k R(O)))^2``. 1 is the template's own size.
             target: ``"sinusoid" | "waypoints" | "random"`` or a :class:`TargetMotion`.
             target_kwargs: keywords of the target model (e.g. ``amplitude``, ``period``).
             measurement_noise: std of the target position measurements (m); 0 = perfect.
@@ -232,6 +241,12 @@ class FormationTrackingEnv(ParallelEnv):
         for name, value in (("decision_period", decision_period), ("formation_spacing", formation_spacing)):
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be positive, got {value}")
+        if isinstance(guidance_size_weight, bool) or not np.isfinite(guidance_size_weight) or guidance_size_weight < 0:
+            raise ValueError(f"guidance_size_weight must be a finite number >= 0, got {guidance_size_weight!r}")
+        self.guidance_size_weight = float(guidance_size_weight)
+        if isinstance(guidance_size_scale, bool) or not (np.isfinite(guidance_size_scale) and guidance_size_scale > 0):
+            raise ValueError(f"guidance_size_scale must be a finite number > 0, got {guidance_size_scale!r}")
+        self.guidance_size_scale = float(guidance_size_scale)
         if measurement_noise < 0 or start_jitter < 0 or collision_penalty < 0 or crash_penalty < 0:
             raise ValueError("measurement_noise, start_jitter, collision_penalty and crash_penalty must be >= 0")
         max_steps = max_steps if max_cycles is None else max_cycles
@@ -554,13 +569,17 @@ class FormationTrackingEnv(ParallelEnv):
         return out
 
     def formation_gradient(self) -> np.ndarray:
-        """(N, 3) world-frame gradient [1/m] of the live swarm's Laplacian formation error: the
+        """(N, 3) world-frame gradient [1/m] of the live swarm's Laplacian formation error (plus
+        ``guidance_size_weight`` times the size error's, :mod:`~gym_uav_formation.formation.size`): the
         ``grad f_i`` of ``obs["self"][9:12]`` before its rotation into the heading frame (zero for dead
         UAVs, and for all while fewer than two are alive)."""
         grad = np.zeros((self.num_uavs, 3))
         live = self.alive
         if live.sum() >= 2:
-            _, g = formation_error_and_gradient(self.world.state.pos[live], self.schedule.template_at(self.time)[live])
+            pos, tpl = self.world.state.pos[live], self.schedule.template_at(self.time)[live]
+            _, g = formation_error_and_gradient(pos, tpl)
+            if self.guidance_size_weight:
+                g = g + self.guidance_size_weight * size_error_and_gradient(pos, self.guidance_size_scale * tpl)[1]
             grad[live] = g
         return grad
 

@@ -22,6 +22,7 @@ from gym_uav_formation.formation.laplacian import (
     formation_gradient,
     laplacian,
 )
+from gym_uav_formation.formation.size import SIZE_FLOOR, rms_radius, size_error, size_error_and_gradient
 from gym_uav_formation.formation.shapes import (
     DEFAULT_SPACING,
     LETTERS,
@@ -59,6 +60,11 @@ __all__ = [
     "formation_error_percent",
     "formation_gradient",
     "formation_error_and_gradient",
+    # size
+    "SIZE_FLOOR",
+    "rms_radius",
+    "size_error",
+    "size_error_and_gradient",
     # shapes
     "DEFAULT_SPACING",
     "LETTERS",

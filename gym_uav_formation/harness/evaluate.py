@@ -17,7 +17,7 @@ from typing import Iterable, Optional, Sequence
 
 import numpy as np
 
-from gym_uav_formation.controllers import checked_act, make_controller, resolve_spec
+from gym_uav_formation.controllers import checked_act, controller_env_kwargs, make_controller, resolve_spec
 from gym_uav_formation.envs.scenarios import scenario_kwargs
 
 __all__ = ["EvalConfig", "Job", "run_episode_job", "run_jobs", "evaluate", "validate_config"]
@@ -87,10 +87,10 @@ def validate_config(config: EvalConfig) -> None:
         raise ValueError(f"num_uavs must be >= 1, got {config.num_uavs}")
 
 
-def _make_env(config: EvalConfig, render: bool):
+def _make_env(config: EvalConfig, render: bool, controller_kwargs: Optional[dict] = None):
     from gym_uav_formation.envs import FormationTrackingEnv
 
-    kw = dict(config.env_kwargs)
+    kw = {**(controller_kwargs or {}), **config.env_kwargs}  # the caller's keywords win
     if render:
         kw.setdefault("render_size", (480, 360))
     return FormationTrackingEnv(config.scenario, num_uavs=config.num_uavs, dynamics=config.dynamics,
@@ -116,9 +116,9 @@ def run_episode_job(config: EvalConfig, seed: int, video: Optional[str] = None, 
     """
     from gym_uav_formation.envs.recording import run_episode
 
-    env = _make_env(config, render=bool(video))
+    ctrl = make_controller(config.controller, **config.controller_kwargs)
+    env = _make_env(config, render=bool(video), controller_kwargs=controller_env_kwargs(ctrl))
     try:
-        ctrl = make_controller(config.controller, **config.controller_kwargs)
         if "torch" in sys.modules and multiprocessing.parent_process() is not None:
             sys.modules["torch"].set_num_threads(1)  # one thread per worker process
         started = False
