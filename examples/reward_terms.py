@@ -11,11 +11,12 @@ rest-to-rest decision should not be an outlier.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 from _config import config_parser
 
-from gym_uav_formation.controllers import make_controller
+from gym_uav_formation.controllers import controller_env_kwargs, make_controller
 from gym_uav_formation.envs import FormationTrackingEnv
 from gym_uav_formation.harness.commands import parse_seeds
 from gym_uav_formation.rewards import TERMS, RewardConfig
@@ -32,16 +33,17 @@ class Config:
     lambda_z: float = 0.0  # the formation-size weight (RewardConfig.lambda_z; not in the paper, so 0)
 
 
-def make_env(cfg: Config) -> FormationTrackingEnv:
+def make_env(cfg: Config, controller_kwargs: Optional[dict] = None) -> FormationTrackingEnv:
+    """The env, with the keywords the controller flies with (``controller_env_kwargs``)."""
     return FormationTrackingEnv(cfg.scenario, dynamics=cfg.dynamics, sensing="analytic",
                                 reward=RewardConfig(lambda_s=cfg.lambda_s, snap_scale=cfg.snap_scale,
-                                                    lambda_z=cfg.lambda_z))
+                                                    lambda_z=cfg.lambda_z), **(controller_kwargs or {}))
 
 
 def episode_terms(cfg: Config, seed: int) -> np.ndarray:
     """(decisions, len(TERMS)) weighted terms, mean over the live agents."""
-    env = make_env(cfg)
     ctrl = make_controller(cfg.controller)
+    env = make_env(cfg, controller_env_kwargs(ctrl))
     obs, _ = env.reset(seed=seed)
     ctrl.reset({"env": env, "num_uavs": env.num_uavs, "agents": list(env.agents), "seed": seed})
     rows = []

@@ -96,6 +96,7 @@ class Config:
     # the size error's weight in the observed guidance gradient (the env's guidance_size_weight; the policy
     # records it and deploys with it): not in the paper, whose Laplacian gradient carries no size, so 0
     guidance_size_weight: float = 0.0
+    guidance_size_scale: float = 1.0  # the size that term asks for, in multiples of the template's RMS radius
     ent_coef: float = 0.01
     # kinematic bodies pass through cylinders, full physics flips the Crazyflie on any touch: with
     # collision_terminates the kinematic env ends a UAV at its first contact, as pybullet does
@@ -140,6 +141,7 @@ def make_env(cfg: Config, seed: Optional[int] = None):
                                   collision_terminates=cfg.collision_terminates, collision_penalty=cfg.collision_penalty,
                                   crash_penalty=cfg.crash_penalty,
                                   mask_config=mask_config(cfg), guidance_size_weight=cfg.guidance_size_weight,
+                                  guidance_size_scale=cfg.guidance_size_scale,
                                   **obstacles_spec(cfg))
 
 

@@ -93,11 +93,14 @@ class PolicyController:
     @property
     def env_kwargs(self) -> dict[str, Any]:
         """:class:`~gym_uav_formation.envs.FormationTrackingEnv` keywords this controller flies with: the
-        policy's recorded ``guidance_size_weight`` where it is not 0. The harness
-        (:func:`gym_uav_formation.harness.evaluate.run_episode_job`) builds its envs with them; other
-        callers pass them to the env themselves."""
-        weight = float(getattr(self.policy, "guidance_size_weight", 0.0))
-        return {"guidance_size_weight": weight} if weight else {}
+        policy's recorded ``guidance_size_weight`` and ``guidance_size_scale`` where the weight is not 0. The
+        harness (:func:`gym_uav_formation.harness.evaluate.run_episode_job`) builds its envs with them;
+        other callers pass them to the env themselves."""
+        from policies.policy import GUIDANCE_KEYS
+
+        if not float(getattr(self.policy, "guidance_size_weight", 0.0)):
+            return {}
+        return {k: float(getattr(self.policy, k)) for k in GUIDANCE_KEYS}
 
     def reset(self, env_info: Optional[dict] = None) -> None:
         self.interventions = 0
@@ -107,12 +110,12 @@ class PolicyController:
             self._plan = env_planning(env_info)
         env = (env_info or {}).get("env")
         self._set_mask_semantics(env)
-        want = float(getattr(self.policy, "guidance_size_weight", 0.0))
-        have = getattr(env, "guidance_size_weight", None)
-        if have is not None and float(have) != want:
-            # the observation itself differs (the guidance gradient); it cannot be corrected from here
-            warnings.warn(f"this policy flies with guidance_size_weight={want} but the env has {float(have)}: "
-                          f"build the env with controller.env_kwargs ({self.env_kwargs})", RuntimeWarning, stacklevel=2)
+        if env is not None and hasattr(env, "guidance_size_weight"):
+            want = self.env_kwargs or {"guidance_size_weight": 0.0}
+            have = {k: float(getattr(env, k, 1.0)) for k in want}
+            if have != want:  # the observation itself differs (the guidance gradient); it cannot be mended here
+                warnings.warn(f"this policy flies with {want} but the env has {have}: build the env with "
+                              f"controller.env_kwargs", RuntimeWarning, stacklevel=2)
 
     def _set_mask_semantics(self, env) -> None:
         """The keywords of masks computed here (the env's action semantics, this controller's config)

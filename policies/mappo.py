@@ -10,7 +10,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import DictRolloutBuffer
 
 from policies.anchor import AnchorPhase
-from policies.policy import GraphMAPPOPolicy, as_mask_config, mask_config_fields
+from policies.policy import GUIDANCE_KEYS, GraphMAPPOPolicy, as_mask_config, mask_config_fields
 from policies.rollout_buffer import CompactDictRolloutBuffer
 
 # The seed paper's values (gamma, GAE lambda, Adam lr, clip); the rest follows official MAPPO
@@ -61,7 +61,7 @@ class MAPPO(PPO):
     - The policy records the training env's ``mask_config`` (:attr:`GraphMAPPOPolicy.mask_config`,
       saved with the checkpoint), also when a checkpoint is loaded onto a new env: the mask the
       policy is deployed with is the one it was last trained with. The same for the env's
-      ``guidance_size_weight`` (:attr:`GraphMAPPOPolicy.guidance_size_weight`).
+      ``guidance_size_weight`` and ``guidance_size_scale`` (:attr:`GraphMAPPOPolicy.guidance_size_weight`).
     """
 
     def __init__(self, env, policy=GraphMAPPOPolicy, *, learner_threads: Optional[int] = None,
@@ -93,12 +93,13 @@ class MAPPO(PPO):
             self.policy.mask_config = config  # saved through policy_kwargs, which SB3 stores in the zip
             self.policy_kwargs = {**self.policy_kwargs, "mask_config": mask_config_fields(config)}
         if self.env is not None:
-            try:
-                weight = float(self.env.get_attr("guidance_size_weight", [0])[0])
-            except AttributeError:  # an env without the attribute: keep what the policy has
-                weight = self.policy.guidance_size_weight
-            self.policy.guidance_size_weight = weight
-            self.policy_kwargs = {**self.policy_kwargs, "guidance_size_weight": weight}
+            for name in GUIDANCE_KEYS:
+                try:
+                    value = float(self.env.get_attr(name, [0])[0])
+                except AttributeError:  # an env without the attribute: keep what the policy has
+                    value = getattr(self.policy, name)
+                setattr(self.policy, name, value)
+                self.policy_kwargs = {**self.policy_kwargs, name: value}
         if getattr(self, "actor_lr_scale", 1.0) != 1.0:
             critic = self.critic_parameters()
             ids = {id(p) for p in critic}

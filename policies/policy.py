@@ -19,6 +19,10 @@ from policies.value_norm import ValueNorm
 MASK_KEY = "primitive_mask"
 
 
+#: The env keywords of the observed guidance gradient that a policy records and deploys with.
+GUIDANCE_KEYS = ("guidance_size_weight", "guidance_size_scale")
+
+
 def as_mask_config(config: Optional[MaskConfig | dict]) -> Optional[MaskConfig]:
     """A :class:`MaskConfig` from itself, its fields as a dict (how checkpoints store it) or None."""
     if config is None or isinstance(config, MaskConfig):
@@ -50,20 +54,25 @@ class GraphMAPPOPolicy(ActorCriticPolicy):
     the checkpoint, so that deployment computes the same mask (:class:`policies.controllers.PolicyController`).
     :class:`policies.mappo.MAPPO` sets it from its training env; None (checkpoints older than it) means
     the env's own.
-    ``guidance_size_weight`` (default 0): the env's ``guidance_size_weight`` this policy is deployed with (the
-    size error's weight in the observed guidance gradient), saved with the checkpoint; MAPPO sets it from its
-    training env, and :class:`policies.controllers.PolicyController` asks for it in the envs it flies.
+    ``guidance_size_weight`` (default 0) and ``guidance_size_scale`` (default 1): the env's keywords of the same
+    names this policy is deployed with (the size error's weight in the observed guidance gradient, and the size
+    it asks for in multiples of the template's), saved with the checkpoint; MAPPO sets them from its training
+    env, and :class:`policies.controllers.PolicyController` asks for them in the envs it flies.
     """
 
     def __init__(self, observation_space, action_space, lr_schedule, *, pi: Optional[list[int]] = None,
                  vf: Optional[list[int]] = None, log_std_init: float = -0.5, entropy_weights: tuple[float, float] = (1.0, 0.1),
                  value_norm: bool = True, use_primitive_mask: bool = True, critic_detach: bool = False,
                  mask_config: Optional[MaskConfig | dict] = None, guidance_size_weight: float = 0.0,
+                 guidance_size_scale: float = 1.0,
                  features_extractor_kwargs: Optional[dict] = None, **kwargs: Any) -> None:
         self.mask_config = as_mask_config(mask_config)
         if isinstance(guidance_size_weight, bool) or not (math.isfinite(guidance_size_weight) and guidance_size_weight >= 0):
             raise ValueError(f"guidance_size_weight must be a finite number >= 0, got {guidance_size_weight!r}")
         self.guidance_size_weight = float(guidance_size_weight)
+        if isinstance(guidance_size_scale, bool) or not (math.isfinite(guidance_size_scale) and guidance_size_scale > 0):
+            raise ValueError(f"guidance_size_scale must be a finite number > 0, got {guidance_size_scale!r}")
+        self.guidance_size_scale = float(guidance_size_scale)
         self._critic_detach = bool(critic_detach)
         self._pi, self._vf = pi or [128], vf or [128]
         self._use_primitive_mask = bool(use_primitive_mask)
@@ -133,7 +142,7 @@ class GraphMAPPOPolicy(ActorCriticPolicy):
         data.update(pi=self._pi, vf=self._vf, log_std_init=self._log_std_init, entropy_weights=self._entropy_weights,
                     value_norm=self.use_value_norm, use_primitive_mask=self._use_primitive_mask,
                     critic_detach=self._critic_detach,
-                    mask_config=mask_config_fields(self.mask_config), guidance_size_weight=self.guidance_size_weight)
+                    mask_config=mask_config_fields(self.mask_config), guidance_size_weight=self.guidance_size_weight, guidance_size_scale=self.guidance_size_scale)
         for key in ("features_extractor_class", "share_features_extractor", "use_sde", "squash_output", "full_std",
                     "use_expln", "sde_net_arch", "log_std_init_"):
             data.pop(key, None)

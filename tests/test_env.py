@@ -282,6 +282,8 @@ def test_bad_actions_raise_and_reach_nothing():
     ({"guidance_size_weight": -0.1}, "guidance_size_weight"),
     ({"guidance_size_weight": float("nan")}, "guidance_size_weight"),
     ({"guidance_size_weight": True}, "guidance_size_weight"),
+    ({"guidance_size_scale": 0.0}, "guidance_size_scale"),
+    ({"guidance_size_scale": float("inf")}, "guidance_size_scale"),
 ])
 def test_impossible_configurations(kwargs, msg):
     with pytest.raises(ValueError, match=msg):
@@ -317,7 +319,7 @@ def test_guidance_size_weight_adds_the_size_gradient_to_the_observed_gradient():
     from gym_uav_formation.formation import formation_gradient, size_error_and_gradient
 
     plain = FormationTrackingEnv(num_uavs=4, **FAST)
-    sized = FormationTrackingEnv(num_uavs=4, guidance_size_weight=0.5, **FAST)
+    sized = FormationTrackingEnv(num_uavs=4, guidance_size_weight=0.5, guidance_size_scale=1.7, **FAST)
     o_plain, _ = plain.reset(seed=3)
     o_sized, _ = sized.reset(seed=3)
     for _ in range(3):  # the same actions: the size weight changes what is observed, not the flight
@@ -325,7 +327,8 @@ def test_guidance_size_weight_adds_the_size_gradient_to_the_observed_gradient():
         o_sized = sized.step(straight(sized))[0]
     pos, tpl = sized.world.state.pos, sized.schedule.template_at(sized.time)
     np.testing.assert_array_equal(pos, plain.world.state.pos)
-    lap, size = formation_gradient(pos, tpl), size_error_and_gradient(pos, tpl)[1]
+    lap, size = formation_gradient(pos, tpl), size_error_and_gradient(pos, 1.7 * tpl)[1]
+    assert not np.allclose(size, size_error_and_gradient(pos, tpl)[1])  # the scale is the size asked for
     np.testing.assert_allclose(plain.formation_gradient(), lap)
     np.testing.assert_allclose(sized.formation_gradient(), lap + 0.5 * size)
     for a in sized.agents:  # the same vectors, rotated into the heading frame: the norms match

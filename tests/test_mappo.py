@@ -279,8 +279,8 @@ def test_shipped_policy_runs_the_demo(tmp_path):
 
 
 def test_shipped_controllers_are_the_network_with_its_mask_and_the_bare_network():
-    """`mappo` is what ships: the recorded mask with its brake and no shield; `mappo-bare` is the same weights
-    with no mask and no brake; the old `mappo-unshielded` name still builds `mappo`, with a DeprecationWarning."""
+    """`mappo` is what ships: the recorded mask with its brake, the recorded guidance settings and no shield;
+    `mappo-bare` is the same weights with no mask and no brake; the old `mappo-unshielded` name still builds `mappo`, with a DeprecationWarning."""
     from gym_uav_formation.controllers import make_controller
     from policies.controllers import PRETRAINED
 
@@ -289,6 +289,11 @@ def test_shipped_controllers_are_the_network_with_its_mask_and_the_bare_network(
     assert shipped.mask_config == MAPPO.load(str(PRETRAINED), device="cpu").policy.mask_config
     assert not bare.primitive_mask and not bare.brake and not bare.shield
     assert dataclasses.replace(bare.mask_config, fallback_brake=True) == shipped.mask_config
+    # both fly the guidance gradient the checkpoint records (a size cue, policies/pretrained/README.md)
+    recorded = MAPPO.load(str(PRETRAINED), device="cpu").policy
+    assert recorded.guidance_size_weight > 0
+    assert shipped.env_kwargs == bare.env_kwargs == {"guidance_size_weight": recorded.guidance_size_weight,
+                                                      "guidance_size_scale": recorded.guidance_size_scale}
     for a, b in zip(shipped.policy.state_dict().values(), bare.policy.state_dict().values()):
         assert torch.equal(a, b)  # the same weights
     with pytest.warns(DeprecationWarning, match="mappo-bare"):
@@ -336,12 +341,12 @@ def test_shipped_policy_beats_fly_at_target_on_collisions_and_keeps_the_target()
     """The shipped controller (the network with its recorded mask and brake, no shield, as `mappo` deploys it),
     validation seed, kinematic paper-medium: it touches far less than fly-at-target, whose UAVs all pile onto
     the target, and it tracks the target."""
-    from gym_uav_formation.controllers import make_controller
+    from gym_uav_formation.controllers import controller_env_kwargs, make_controller
 
     def run(spec):
-        env = FormationTrackingEnv("paper-medium", dynamics="kinematic", max_steps=40)
-        obs, _ = env.reset(seed=105)
         ctrl = make_controller(spec)
+        env = FormationTrackingEnv("paper-medium", dynamics="kinematic", max_steps=40, **controller_env_kwargs(ctrl))
+        obs, _ = env.reset(seed=105)
         ctrl.reset({"env": env, "num_uavs": env.num_uavs, "agents": list(env.agents), "seed": 105})
         while env.agents:
             obs, *_ = env.step(ctrl.act({a: obs[a] for a in env.agents}))
@@ -403,17 +408,17 @@ def test_checkpoints_record_the_guidance_size_weight_and_the_harness_flies_with_
     from gym_uav_formation.harness.evaluate import EvalConfig, run_episode_job
 
     env_kw = {**EASY, "num_uavs": 3, "max_steps": 4}
-    venv = make_formation_vec_env(1, seed=0, **env_kw, guidance_size_weight=0.25)
+    venv = make_formation_vec_env(1, seed=0, **env_kw, guidance_size_weight=0.25, guidance_size_scale=1.5)
     model = MAPPO(venv, n_steps=8, batch_size=24, n_epochs=1, seed=0)
-    assert model.policy.guidance_size_weight == 0.25  # taken from the training env
+    assert (model.policy.guidance_size_weight, model.policy.guidance_size_scale) == (0.25, 1.5)  # from the training env
     model.save(tmp_path / "g.zip")
     venv.close()
     ctrl = load_policy(tmp_path / "g.zip")
-    assert ctrl.env_kwargs == {"guidance_size_weight": 0.25} == controller_env_kwargs(ctrl)
+    assert ctrl.env_kwargs == {"guidance_size_weight": 0.25, "guidance_size_scale": 1.5} == controller_env_kwargs(ctrl)
 
     plain = FormationTrackingEnv(**env_kw)
     plain.reset(seed=1)
-    with pytest.warns(RuntimeWarning, match="guidance_size_weight=0.25"):
+    with pytest.warns(RuntimeWarning, match="guidance_size_weight': 0.25"):
         ctrl.reset({"env": plain})  # the observation differs, and the controller cannot mend it: it says so
     plain.close()
     sized = FormationTrackingEnv(**env_kw, **ctrl.env_kwargs)
@@ -430,17 +435,20 @@ def test_checkpoints_record_the_guidance_size_weight_and_the_harness_flies_with_
     seen = []
     orig = FormationTrackingEnv.formation_gradient
     try:
-        FormationTrackingEnv.formation_gradient = lambda self: (seen.append(self.guidance_size_weight), orig(self))[1]
+        FormationTrackingEnv.formation_gradient = lambda self: (seen.append((self.guidance_size_weight,
+                                                                             self.guidance_size_scale)), orig(self))[1]
         run_episode_job(cfg, 2)
-        assert seen and set(seen) == {0.25}
+        assert seen and set(seen) == {(0.25, 1.5)}
         seen.clear()
         with pytest.warns(RuntimeWarning, match="guidance_size_weight"):  # told otherwise: it flies as told, and warns
             run_episode_job(dataclasses.replace(cfg, env_kwargs={**cfg.env_kwargs, "guidance_size_weight": 0.0}), 2)
-        assert seen and set(seen) == {0.0}
+        assert seen and set(seen) == {(0.0, 1.5)}
     finally:
         FormationTrackingEnv.formation_gradient = orig
     with pytest.raises(ValueError, match="guidance_size_weight"):
         GraphMAPPOPolicy(model.observation_space, model.action_space, lambda _: 1e-4, guidance_size_weight=-1.0)
+    with pytest.raises(ValueError, match="guidance_size_scale"):
+        GraphMAPPOPolicy(model.observation_space, model.action_space, lambda _: 1e-4, guidance_size_scale=0.0)
     with pytest.raises(TypeError, match="env_kwargs"):
         controller_env_kwargs(types.SimpleNamespace(env_kwargs=[("guidance_size_weight", 1.0)]))
 
