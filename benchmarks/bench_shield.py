@@ -28,7 +28,7 @@ def main() -> None:
     bare, shielded = load_pretrained(shield=False), load_pretrained(shield=True)
     rows = []
     for n in (1, 6, 16):
-        env = FormationTrackingEnv("paper-medium", num_uavs=n, dynamics="kinematic")
+        env = FormationTrackingEnv("paper-medium", num_uavs=n, dynamics="kinematic", **bare.env_kwargs)
         obs, _ = env.reset(seed=0)
         for _ in range(5):  # leave the start so that obstacles are in view
             obs, *_ = env.step(bare.act({a: obs[a] for a in env.agents}))
