@@ -403,6 +403,38 @@ def test_checkpoints_record_the_training_mask_and_deployment_computes_it(tmp_pat
         load_policy(tmp_path / "m.zip", mask_config={"horizon": 2.0})
 
 
+def test_the_shipped_size_cue_draws_the_4_uav_square_in():
+    """The shipped N = 6 weights at N = 4 (validation seed, kinematic paper-medium): without the cue the square
+    spreads to several times the template's RMS radius; with the cue the checkpoint records, it holds much
+    nearer the size asked for (guidance_size_scale x the template's)."""
+    from gym_uav_formation.controllers import controller_env_kwargs, make_controller
+    from gym_uav_formation.formation import rms_radius
+
+    def size_ratio(env_kw):
+        ctrl = make_controller("mappo")
+        env = FormationTrackingEnv("paper-medium", num_uavs=4, dynamics="kinematic", max_steps=80, **env_kw)
+        obs, _ = env.reset(seed=105)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # the first run flies without the cue on purpose
+            ctrl.reset({"env": env})
+        radii = []
+        while env.agents:
+            obs, *_ = env.step(ctrl.act({a: obs[a] for a in env.agents}))
+            radii.append(float(rms_radius(env.world.state.pos[env.alive])))
+        ratio = float(np.mean(radii[-20:])) / float(rms_radius(env.schedule.template_at(0.0)))
+        alive = int(env.alive.sum())
+        env.close()
+        return ratio, alive
+
+    cue = controller_env_kwargs(make_controller("mappo"))
+    assert cue["guidance_size_weight"] > 0
+    plain, alive_plain = size_ratio({"guidance_size_weight": 0.0})
+    cued, alive_cued = size_ratio(cue)
+    assert alive_plain == alive_cued == 4
+    assert plain > 4.0, plain  # the spread square of Table III's old N = 4 miss
+    assert cued < 0.65 * plain and abs(cued - cue["guidance_size_scale"]) < abs(plain - cue["guidance_size_scale"]) / 2, (cued, plain)
+
+
 def test_checkpoints_record_the_guidance_size_weight_and_the_harness_flies_with_it(tmp_path):
     from gym_uav_formation.controllers import controller_env_kwargs
     from gym_uav_formation.harness.evaluate import EvalConfig, run_episode_job
