@@ -72,7 +72,8 @@ class FormationTrackingEnv(ParallelEnv):
 
     - ``self`` (36,): ``[v_i, p_i0, v_i0, grad f_i, onehot(a^d_i(k-1)) (15), a^p_i(k-1) (9)]`` with
       ``p_i0`` = estimated target position minus the UAV's (m), ``v_i0`` = UAV velocity minus the
-      estimated target velocity (m/s), ``grad f_i`` the Laplacian formation gradient (1/m);
+      estimated target velocity (m/s), ``grad f_i`` the Laplacian formation gradient (1/m; plus
+      ``guidance_size_weight`` times the size error's gradient where that is set, see ``__init__``);
     - ``voxels`` (3, 50, 100): the ray-cast sensor map (depth, thickness, known), see
       :mod:`gym_uav_formation.sensing`; zeros when ``sensing=None``;
     - ``nodes`` (max_agents, 10): row 0 is the agent itself, then the other live UAVs in index
