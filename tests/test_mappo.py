@@ -469,8 +469,9 @@ def test_checkpoints_record_the_guidance_size_weight_and_the_harness_flies_with_
     try:
         FormationTrackingEnv.formation_gradient = lambda self: (seen.append((self.guidance_size_weight,
                                                                              self.guidance_size_scale)), orig(self))[1]
-        run_episode_job(cfg, 2)
+        result = run_episode_job(cfg, 2)
         assert seen and set(seen) == {(0.25, 1.5)}
+        assert result["env_kwargs"] == {**cfg.env_kwargs, "guidance_size_weight": 0.25, "guidance_size_scale": 1.5}
         seen.clear()
         with pytest.warns(RuntimeWarning, match="guidance_size_weight"):  # told otherwise: it flies as told, and warns
             run_episode_job(dataclasses.replace(cfg, env_kwargs={**cfg.env_kwargs, "guidance_size_weight": 0.0}), 2)

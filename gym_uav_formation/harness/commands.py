@@ -127,7 +127,8 @@ def _run(parser, jobs: list[Job], workers: Optional[int], progress: bool, desc: 
 
 def _episodes_json(path: Path, results: list[dict]) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
-    keep = [{k: r[k] for k in ("scenario", "controller", "label", "seed", "num_uavs", "steps", "metrics")} for r in results]
+    keep = [{k: r[k] for k in ("scenario", "controller", "label", "seed", "num_uavs", "steps", "env_kwargs", "metrics")
+             if k in r} for r in results]
     path.write_text(json.dumps(keep, indent=1))
     return path
 

@@ -110,14 +110,16 @@ def _trajectory(env, per_decision: int = 4) -> dict:
 def run_episode_job(config: EvalConfig, seed: int, video: Optional[str] = None, plot: Optional[str] = None) -> dict:
     """Build the env and the controller, fly one episode with :func:`checked_act`, return its results.
 
-    Returns ``{"scenario", "controller", "label", "seed", "num_uavs", "steps", "metrics", "trajectory"}``:
-    ``metrics`` is :meth:`~gym_uav_formation.envs.FormationTrackingEnv.episode_metrics`, ``trajectory``
-    the arrays of :func:`_trajectory` (4 samples per decision, for figures).
+    Returns ``{"scenario", "controller", "label", "seed", "num_uavs", "steps", "metrics", "trajectory",
+    "env_kwargs"}``: ``metrics`` is :meth:`~gym_uav_formation.envs.FormationTrackingEnv.episode_metrics`,
+    ``trajectory`` the arrays of :func:`_trajectory` (4 samples per decision, for figures), ``env_kwargs``
+    the env keywords used beyond the config's fields (the controller's ``env_kwargs`` under the config's).
     """
     from gym_uav_formation.envs.recording import run_episode
 
     ctrl = make_controller(config.controller, **config.controller_kwargs)
-    env = _make_env(config, render=bool(video), controller_kwargs=controller_env_kwargs(ctrl))
+    asked = controller_env_kwargs(ctrl)
+    env = _make_env(config, render=bool(video), controller_kwargs=asked)
     try:
         if "torch" in sys.modules and multiprocessing.parent_process() is not None:
             sys.modules["torch"].set_num_threads(1)  # one thread per worker process
@@ -133,7 +135,8 @@ def run_episode_job(config: EvalConfig, seed: int, video: Optional[str] = None, 
 
         metrics = run_episode(env, policy, seed=seed, video=[video] if video else (), plot=plot)
         return {"scenario": config.scenario, "controller": config.controller, "label": config.label, "seed": int(seed),
-                "num_uavs": env.num_uavs, "steps": env.steps, "metrics": metrics, "trajectory": _trajectory(env)}
+                "num_uavs": env.num_uavs, "steps": env.steps, "metrics": metrics, "trajectory": _trajectory(env),
+                "env_kwargs": {**asked, **config.env_kwargs}}  # what the env was built with beyond the config's fields
     finally:
         env.close()
 
