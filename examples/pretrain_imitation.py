@@ -100,6 +100,10 @@ class Config:
     mask_open_far_face: bool = False  # free depth columns do not block beyond range - margin (MaskConfig.open_far_face)
     mask_fallback_brake: bool = False  # where no primitive is clear, the env flies a stop (MaskConfig.fallback_brake)
     mask_fallback_tolerance: float = -1.0  # m; >= 0: where no primitive is clear, all within this of the clearest stay allowed (MaskConfig.fallback_tolerance); < 0: the clearest alone
+    # the size cue of the observed formation gradient (the env's guidance_size_weight/scale): the student
+    # flies with it and the checkpoint records it (as examples/train_mappo.py); 0 = the paper's observation
+    guidance_size_weight: float = 0.0
+    guidance_size_scale: float = 1.0
 
 
 def parse() -> Config:
@@ -170,7 +174,8 @@ def scenarios(cfg: Config) -> list[str]:
 
 def env_kwargs(cfg: Config, scenario: str = "") -> dict:
     return dict(scenario=scenario or scenarios(cfg)[0], num_uavs=cfg.num_uavs, max_steps=cfg.max_steps, dynamics=cfg.dynamics, reward=RewardConfig(lambda_s=cfg.lambda_s),
-                mask_config=mask_config(cfg))
+                mask_config=mask_config(cfg), guidance_size_weight=cfg.guidance_size_weight,
+                guidance_size_scale=cfg.guidance_size_scale)
 
 
 def main(cfg: Config) -> Path:

@@ -60,6 +60,27 @@ def test_training_scripts_pass_the_mask_fallback_tolerance_to_the_env(monkeypatc
     env.close()
 
 
+def test_training_scripts_pass_the_size_cue_to_their_envs(monkeypatch):
+    """--guidance-size-weight/--guidance-size-scale reach the training envs (off by default)."""
+    import pytest
+
+    pytest.importorskip("stable_baselines3")
+    train, pretrain = _load_example(monkeypatch, "train_mappo"), _load_example(monkeypatch, "pretrain_imitation")
+    cue = ["--guidance-size-weight", "0.5", "--guidance-size-scale", "1.8"]
+    monkeypatch.setattr(sys, "argv", ["pretrain_imitation.py", *cue])
+    kw = pretrain.env_kwargs(pretrain.parse())
+    assert (kw["guidance_size_weight"], kw["guidance_size_scale"]) == (0.5, 1.8)
+    monkeypatch.setattr(sys, "argv", ["train_mappo.py", *cue])
+    cfg = train.parse()
+    env = train.make_env(train.Config(**{**cfg.__dict__, "n_envs": 1, "dynamics": "kinematic"}))
+    assert env.get_attr("guidance_size_weight", [0])[0] == 0.5 and env.get_attr("guidance_size_scale", [0])[0] == 1.8
+    env.close()
+    monkeypatch.setattr(sys, "argv", ["train_mappo.py"])
+    env = train.make_env(train.Config(**{**train.parse().__dict__, "n_envs": 1, "dynamics": "kinematic"}))
+    assert env.get_attr("guidance_size_weight", [0])[0] == 0.0  # the paper's observation by default
+    env.close()
+
+
 def test_train_mappo_obstacles_override_the_scenario(monkeypatch):
     """--obstacles 130 gives every copy a 130-cylinder field on paper-high; a bad spec stops at parse time."""
     import pytest
