@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict
 from typing import Any, Optional
 
@@ -11,6 +10,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 
 from gym_uav_formation.action_mask import MaskConfig
+from gym_uav_formation.formation.size import check_guidance_size
 
 from policies.distribution import HybridActionDistribution
 from policies.features import GraphFeaturesExtractor, SplitMlpExtractor
@@ -67,12 +67,7 @@ class GraphMAPPOPolicy(ActorCriticPolicy):
                  guidance_size_scale: float = 1.0,
                  features_extractor_kwargs: Optional[dict] = None, **kwargs: Any) -> None:
         self.mask_config = as_mask_config(mask_config)
-        if isinstance(guidance_size_weight, bool) or not (math.isfinite(guidance_size_weight) and guidance_size_weight >= 0):
-            raise ValueError(f"guidance_size_weight must be a finite number >= 0, got {guidance_size_weight!r}")
-        self.guidance_size_weight = float(guidance_size_weight)
-        if isinstance(guidance_size_scale, bool) or not (math.isfinite(guidance_size_scale) and guidance_size_scale > 0):
-            raise ValueError(f"guidance_size_scale must be a finite number > 0, got {guidance_size_scale!r}")
-        self.guidance_size_scale = float(guidance_size_scale)
+        self.guidance_size_weight, self.guidance_size_scale = check_guidance_size(guidance_size_weight, guidance_size_scale)
         self._critic_detach = bool(critic_detach)
         self._pi, self._vf = pi or [128], vf or [128]
         self._use_primitive_mask = bool(use_primitive_mask)

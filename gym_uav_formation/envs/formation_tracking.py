@@ -16,7 +16,7 @@ from gym_uav_formation.action_mask import (MaskConfig, boxed_in, brake_where_box
 from gym_uav_formation.distance import signed_distance
 from gym_uav_formation.estimation import TargetEstimator
 from gym_uav_formation.formation import FormationSchedule, conflict_intensity, formation_error_and_gradient, formation_error_percent
-from gym_uav_formation.formation.size import size_error_and_gradient
+from gym_uav_formation.formation.size import check_guidance_size, size_error_and_gradient
 from gym_uav_formation.metrics import EpisodeRecord, compute_metrics
 from gym_uav_formation.planning import TIMINGS, PrimitiveLibrary, RefinementBounds, plan_primitives, resolve_limits
 from gym_uav_formation.rewards import TERMS, RewardConfig, compute_reward, sample_times
@@ -242,12 +242,7 @@ class FormationTrackingEnv(ParallelEnv):
         for name, value in (("decision_period", decision_period), ("formation_spacing", formation_spacing)):
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be positive, got {value}")
-        if isinstance(guidance_size_weight, bool) or not np.isfinite(guidance_size_weight) or guidance_size_weight < 0:
-            raise ValueError(f"guidance_size_weight must be a finite number >= 0, got {guidance_size_weight!r}")
-        self.guidance_size_weight = float(guidance_size_weight)
-        if isinstance(guidance_size_scale, bool) or not (np.isfinite(guidance_size_scale) and guidance_size_scale > 0):
-            raise ValueError(f"guidance_size_scale must be a finite number > 0, got {guidance_size_scale!r}")
-        self.guidance_size_scale = float(guidance_size_scale)
+        self.guidance_size_weight, self.guidance_size_scale = check_guidance_size(guidance_size_weight, guidance_size_scale)
         if measurement_noise < 0 or start_jitter < 0 or collision_penalty < 0 or crash_penalty < 0:
             raise ValueError("measurement_noise, start_jitter, collision_penalty and crash_penalty must be >= 0")
         max_steps = max_steps if max_cycles is None else max_cycles

@@ -51,3 +51,14 @@ def size_error_and_gradient(positions: ArrayLike, template: ArrayLike,
 def size_error(positions: ArrayLike, template: ArrayLike, floor: float = SIZE_FLOOR) -> NDArray[np.float64]:
     """``z = log(R(P) / R(O))^2`` alone (see :func:`size_error_and_gradient`), shape ``(...)``."""
     return size_error_and_gradient(positions, template, floor)[0]
+
+
+def check_guidance_size(weight: float, scale: float) -> tuple[float, float]:
+    """The size cue's ``(guidance_size_weight, guidance_size_scale)`` as floats, or ``ValueError``: the weight must
+    be a finite number >= 0 and the scale a finite number > 0 (booleans are refused). Shared by the env and the
+    policies that record the cue."""
+    if isinstance(weight, bool) or not (np.isfinite(weight) and weight >= 0):
+        raise ValueError(f"guidance_size_weight must be a finite number >= 0, got {weight!r}")
+    if isinstance(scale, bool) or not (np.isfinite(scale) and scale > 0):
+        raise ValueError(f"guidance_size_scale must be a finite number > 0, got {scale!r}")
+    return float(weight), float(scale)
