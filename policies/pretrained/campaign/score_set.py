@@ -50,6 +50,21 @@ def score(results: list[dict]) -> dict:
                 strays=strays, seeds_with_a_loss=" ".join(seeds))
 
 
+def rule_summary(results: list[dict], num_uavs: int) -> dict:
+    """The fields a run's rules compare (``mm1/rules.py``, ``pb26/score.py``): mean and median tracking error,
+    UAVs lost, alive at end, mean collision rate, episodes with a contact, formation error, and the per-seed rows."""
+    m = [r["metrics"] for r in results]
+    tracking = np.array([x["tracking_error_m"] for x in m])
+    return {"episodes": len(m), "tracking_mean_m": float(tracking.mean()), "tracking_median_m": float(np.median(tracking)),
+            "lost": int(sum(round(num_uavs * (1 - x["alive_pct"] / 100.0)) for x in m)), "uavs": num_uavs * len(m),
+            "alive_pct": float(np.mean([x["alive_pct"] for x in m])),
+            "collision_rate_pct": float(np.mean([x["collision_rate_pct"] for x in m])),
+            "episodes_with_contact": int(sum(x["any_collision"] > 0 for x in m)),
+            "formation_error_pct": float(np.mean([x["formation_error_pct"] for x in m])),
+            "per_seed": [{"seed": r["seed"], **{k: r["metrics"][k] for k in ("tracking_error_m", "alive_pct", "collision_rate_pct")}}
+                         for r in results]}
+
+
 def append_row(out: Path, row: dict) -> None:
     """Append ``row`` to the CSV ``out`` (its header first when the file is new) and print it."""
     new = not out.exists()

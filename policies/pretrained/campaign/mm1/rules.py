@@ -13,11 +13,10 @@ import dataclasses
 import json
 import sys
 
-import numpy as np
-
 from gym_uav_formation.harness.commands import parse_seeds
 from gym_uav_formation.harness.evaluate import EvalConfig, evaluate
 from policies.controllers import load_pretrained
+from policies.pretrained.campaign.score_set import rule_summary
 
 
 def main() -> None:
@@ -25,18 +24,8 @@ def main() -> None:
     mask = dataclasses.replace(load_pretrained().mask_config, margin=margin)
     cfg = EvalConfig(scenario, controller="mappo", seeds=seeds, num_uavs=n, workers=2,
                      controller_kwargs={"mask_config": mask}, label=f"mappo margin {margin}")
-    res = evaluate(cfg, progress=False)
-    m = [r["metrics"] for r in res]
-    tracking = np.array([x["tracking_error_m"] for x in m])
-    lost = int(sum(round(n * (1 - x["alive_pct"] / 100.0)) for x in m))
     row = {"margin": margin, "scenario": scenario, "seeds": f"{seeds[0]}-{seeds[-1]}", "num_uavs": n,
-           "episodes": len(m), "tracking_mean_m": float(tracking.mean()), "tracking_median_m": float(np.median(tracking)),
-           "lost": lost, "uavs": n * len(m), "alive_pct": float(np.mean([x["alive_pct"] for x in m])),
-           "collision_rate_pct": float(np.mean([x["collision_rate_pct"] for x in m])),
-           "episodes_with_contact": int(sum(x["any_collision"] > 0 for x in m)),
-           "formation_error_pct": float(np.mean([x["formation_error_pct"] for x in m])),
-           "per_seed": [{"seed": r["seed"], **{k: r["metrics"][k] for k in ("tracking_error_m", "alive_pct", "collision_rate_pct")}}
-                        for r in res]}
+           **rule_summary(evaluate(cfg, progress=False), n)}
     json.dump(row, open(out, "w"), indent=1)
     print({k: v for k, v in row.items() if k != "per_seed"})
 
