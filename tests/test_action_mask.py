@@ -280,3 +280,71 @@ def test_env_flies_the_brake_where_its_mask_is_empty_and_only_there():
     np.testing.assert_allclose(got, np.broadcast_to(refine, got.shape), atol=1e-6)
     with pytest.raises(ValueError, match="primitive_mask=True"):
         FormationTrackingEnv(**kw, primitive_mask=False, mask_config=MaskConfig(fallback_brake=True))
+
+
+def test_reverse_mirrors_the_terminal_state_behind_the_uav_and_only_in_its_rows():
+    """Against a direct reflection of the world-frame terminal state through the plane normal to the heading."""
+    from gym_uav_formation.planning import refine_primitives
+
+    rng = np.random.default_rng(5)
+    n = 6
+    index = rng.integers(0, LIB.n_primitives, n)
+    action = rng.uniform(-1, 1, (n, 9))
+    heading = rng.uniform(-np.pi, np.pi, n)
+    rows = np.array([True, False, True, True, False, True])
+    fwd = refine_primitives(index, action, heading, library=LIB, bounds=BOUNDS)
+    back = refine_primitives(index, action, heading, library=LIB, bounds=BOUNDS, reverse=rows)
+    hx = np.stack([np.cos(heading), np.sin(heading), np.zeros(n)], axis=1)
+    for name in ("offset", "velocity", "acceleration"):
+        f, b = getattr(fwd, name), getattr(back, name)
+        mirrored = f - 2.0 * np.sum(f * hx, axis=1, keepdims=True) * hx
+        np.testing.assert_allclose(b[rows], mirrored[rows], atol=1e-12)
+        np.testing.assert_array_equal(b[~rows], f[~rows])
+    assert (np.sum(back.offset[rows] * hx[rows], axis=1) < 0).all()  # every primitive points ahead; mirrored, behind
+    np.testing.assert_allclose(np.linalg.norm(back.offset, axis=1), fwd.distance)
+    np.testing.assert_allclose(back.azimuth[rows], np.pi - fwd.azimuth[rows])
+    with pytest.raises(ValueError, match="reverse must be"):
+        refine_primitives(index, action, heading, library=LIB, bounds=BOUNDS, reverse=rows[:3])
+
+
+def test_retreat_rows_are_the_slow_braked_rows_and_the_config_is_checked():
+    from gym_uav_formation.action_mask import retreat_rows
+
+    boxed = np.array([True, True, False, True])
+    vel = np.array([[0.2, 0.1, 0.0], [0.6, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, -0.49]])
+    cfg = MaskConfig(fallback_brake=True, fallback_retreat_speed=0.5)
+    np.testing.assert_array_equal(retreat_rows(boxed, vel, cfg), [True, False, False, True])
+    assert not retreat_rows(boxed, vel, MaskConfig(fallback_brake=True)).any()  # off by default
+    with pytest.raises(ValueError, match="velocity must be"):
+        retreat_rows(boxed, vel[:2], cfg)
+    with pytest.raises(ValueError, match="needs fallback_brake"):
+        MaskConfig(fallback_retreat_speed=0.5)
+    for bad in (0.0, -1.0, float("nan"), True, "0.5"):
+        with pytest.raises(ValueError, match="fallback_retreat_speed"):
+            MaskConfig(fallback_brake=True, fallback_retreat_speed=bad)
+
+
+def test_env_retreats_a_slow_boxed_in_uav_and_brakes_forward_without_the_retreat():
+    """Every UAV starts at hover and is boxed in (a margin wider than the window): with the retreat it backs off
+    (its displacement points against its heading), without it it brakes forward; a clear mask flies neither."""
+    from gym_uav_formation.envs import FormationTrackingEnv
+
+    kw = dict(scenario="paper-low", num_uavs=3, obstacles="none", dynamics="kinematic", max_steps=6)
+    moved = {}
+    for retreat, margin in ((0.5, 20.0), (None, 20.0), (0.5, 0.3)):
+        env = FormationTrackingEnv(**kw, mask_config=MaskConfig(margin=margin, fallback_brake=True,
+                                                                fallback_retreat_speed=retreat))
+        obs, _ = env.reset(seed=3)
+        heading, p0 = env.headings(), env.world.state.pos.copy()
+        _, _, _, _, infos = env.step({a: {"primitive": 7, "refine": np.zeros(9, np.float32)} for a in env.agents})
+        along = np.sum((env.world.state.pos - p0)[:, :2] * np.stack([np.cos(heading), np.sin(heading)], 1), axis=1)
+        moved[retreat, margin] = (along, [infos[a]["retreated"] for a in infos], [infos[a]["braked"] for a in infos])
+        env.close()
+    along, retreated, braked = moved[0.5, 20.0]
+    assert all(retreated) and all(braked) and (along < -1e-6).all()
+    along, retreated, braked = moved[None, 20.0]
+    assert not any(retreated) and all(braked) and (along > 1e-6).all()
+    along, retreated, braked = moved[0.5, 0.3]
+    assert not any(retreated) and not any(braked) and (along > 1e-6).all()
+    # from hover the retreat is the brake's mirror image: as far back as the brake goes forward
+    np.testing.assert_allclose(moved[0.5, 20.0][0], -moved[None, 20.0][0], rtol=1e-6)
