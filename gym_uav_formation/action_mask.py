@@ -44,7 +44,6 @@ from gym_uav_formation.shield import path_clearance
 from gym_uav_formation.sim.crazyflie import CrazyflieParams
 
 __all__ = ["BRAKE_REFINEMENT", "MaskConfig", "boxed_in", "brake_where_boxed_in", "mask_from_clearance", "nominal_paths",
-           "retreat_rows",
            "nominal_refinements", "primitive_clearances", "primitive_mask", "observation_mask", "observations_mask"]
 
 BRAKE_REFINEMENT = np.array([-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
@@ -87,13 +86,6 @@ class MaskConfig:
             had no clear primitive at their last decision, 31 of them for 1 s or more, and flew on at the
             network's refinement; braking there lost 8 against 35 on the same 2400 validation UAVs, with no
             retraining (``policies/pretrained/campaign/README.md``).
-        fallback_retreat_speed: ``None`` (the default, and every policy before the twenty-seventh session) or a
-            speed ``v > 0`` [m/s]: a braked UAV whose observed speed is below ``v`` flies its braked segment
-            mirrored behind it (heading frame ``x -> -x``: it backs off 0.5 m, to the side of its fallback
-            primitive) instead of ahead (:func:`retreat_rows`). Needs ``fallback_brake``. Why: every primitive
-            points forward (within 60 degrees of the heading), so a slow UAV boxed in by a cylinder could only
-            creep toward it; on validation seeds most contact ticks were such creeps along a cylinder
-            (``policies/pretrained/campaign/rt1/``).
     """
 
     horizon: float = 1.0
@@ -106,17 +98,10 @@ class MaskConfig:
     open_far_face: bool = False
     fallback_tolerance: Optional[float] = None
     fallback_brake: bool = False
-    fallback_retreat_speed: Optional[float] = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.fallback_brake, (bool, np.bool_)):
             raise TypeError(f"MaskConfig.fallback_brake must be a bool, got {self.fallback_brake!r}")
-        r = self.fallback_retreat_speed
-        if r is not None:
-            if isinstance(r, bool) or not isinstance(r, (int, float, np.floating, np.integer)) or not (np.isfinite(r) and r > 0):
-                raise ValueError(f"MaskConfig.fallback_retreat_speed must be None or a finite speed > 0 m/s, got {r!r}")
-            if not self.fallback_brake:
-                raise ValueError("MaskConfig.fallback_retreat_speed mirrors the braked segment: it needs fallback_brake=True")
         t = self.fallback_tolerance
         if t is not None and (isinstance(t, bool) or not (np.isfinite(t) and t >= 0)):
             raise ValueError(f"MaskConfig.fallback_tolerance must be None or finite and >= 0, got {t!r}")
@@ -307,19 +292,6 @@ def brake_where_boxed_in(refine: np.ndarray, boxed: np.ndarray) -> np.ndarray:
         raise ValueError(f"refine must be (N, 9) with N = {rows.shape[0]} clearance rows, got {refine.shape}")
     refine[rows] = BRAKE_REFINEMENT
     return refine
-
-
-def retreat_rows(boxed: np.ndarray, velocity: np.ndarray, config: MaskConfig) -> np.ndarray:
-    """(N,) bool: the braked rows (``boxed``, :func:`boxed_in`) that retreat under ``config``: those whose observed
-    velocity (N, 3) is slower than :attr:`MaskConfig.fallback_retreat_speed` (none when it is ``None`` or the
-    brake is off)."""
-    rows = np.asarray(boxed, dtype=bool)
-    velocity = np.asarray(velocity, dtype=np.float64)
-    if velocity.shape != rows.shape + (3,):
-        raise ValueError(f"velocity must be ({rows.shape[0]}, 3) for {rows.shape[0]} rows, got {velocity.shape}")
-    if config.fallback_retreat_speed is None or not config.fallback_brake:
-        return np.zeros(rows.shape, dtype=bool)
-    return rows & (np.linalg.norm(velocity, axis=-1) < config.fallback_retreat_speed)
 
 
 def primitive_mask(velocity: np.ndarray, voxels: np.ndarray, nodes: Optional[np.ndarray] = None,

@@ -95,18 +95,12 @@ class PolicyController:
         """:class:`~gym_uav_formation.envs.FormationTrackingEnv` keywords this controller flies with: the
         policy's recorded ``guidance_size_weight`` and ``guidance_size_scale`` where the weight is not 0. The
         harness (:func:`gym_uav_formation.harness.evaluate.run_episode_job`) builds its envs with them;
-        other callers pass them to the env themselves. With a retreat
-        (:attr:`~gym_uav_formation.action_mask.MaskConfig.fallback_retreat_speed`) also ``primitive_mask=True``
-        and this controller's ``mask_config``: only the env can fly a segment behind the UAV, which no action
-        expresses."""
+        other callers pass them to the env themselves."""
         from policies.policy import GUIDANCE_KEYS
 
-        kw: dict[str, Any] = {}
-        if float(getattr(self.policy, "guidance_size_weight", 0.0)):
-            kw.update({k: float(getattr(self.policy, k)) for k in GUIDANCE_KEYS})
-        if self.mask_config is not None and self.mask_config.fallback_retreat_speed is not None:
-            kw.update(primitive_mask=True, mask_config=self.mask_config)
-        return kw
+        if not float(getattr(self.policy, "guidance_size_weight", 0.0)):
+            return {}
+        return {k: float(getattr(self.policy, k)) for k in GUIDANCE_KEYS}
 
     def reset(self, env_info: Optional[dict] = None) -> None:
         self.interventions = 0
@@ -117,18 +111,11 @@ class PolicyController:
         env = (env_info or {}).get("env")
         self._set_mask_semantics(env)
         if env is not None and hasattr(env, "guidance_size_weight"):
-            from policies.policy import GUIDANCE_KEYS
-
-            want = {k: v for k, v in self.env_kwargs.items() if k in GUIDANCE_KEYS} or {"guidance_size_weight": 0.0}
+            want = self.env_kwargs or {"guidance_size_weight": 0.0}
             have = {k: float(getattr(env, k, 1.0)) for k in want}
             if have != want:  # the observation itself differs (the guidance gradient); it cannot be mended here
                 warnings.warn(f"this policy flies with {want} but the env has {have}: build the env with "
                               f"controller.env_kwargs", RuntimeWarning, stacklevel=2)
-        retreat = "mask_config" in self.env_kwargs
-        if env is not None and retreat and getattr(env, "mask_config", None) != self.mask_config:
-            warnings.warn(f"this policy's fallback retreats (mask_config.fallback_retreat_speed="
-                          f"{self.mask_config.fallback_retreat_speed}), which only an env built with controller.env_kwargs "
-                          f"flies; this env brakes forward instead", RuntimeWarning, stacklevel=2)
 
     def _set_mask_semantics(self, env) -> None:
         """The keywords of masks computed here (the env's action semantics, this controller's config)

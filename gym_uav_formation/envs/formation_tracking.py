@@ -11,7 +11,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from gym_uav_formation.action_mask import (MaskConfig, boxed_in, brake_where_boxed_in, mask_from_clearance, retreat_rows,
+from gym_uav_formation.action_mask import (MaskConfig, boxed_in, brake_where_boxed_in, mask_from_clearance,
                                             primitive_clearances)
 from gym_uav_formation.distance import signed_distance
 from gym_uav_formation.estimation import TargetEstimator
@@ -284,7 +284,6 @@ class FormationTrackingEnv(ParallelEnv):
         if mask_config.fallback_brake and not self.use_primitive_mask:
             raise ValueError("mask_config.fallback_brake needs the mask: primitive_mask=True")
         self._boxed_in = np.zeros(self.num_uavs, dtype=bool)  # no clear primitive at the last observation
-        self._obs_velocity = np.zeros((self.num_uavs, 3))  # its observed velocity (the retreat's speed test)
         self.min_altitude, self.max_altitude, self.bounds_margin = float(min_altitude), float(max_altitude), float(bounds_margin)
         self.library = PrimitiveLibrary()
         self.segment_timing = segment_timing
@@ -433,11 +432,9 @@ class FormationTrackingEnv(ParallelEnv):
         index, refine = self._parse_actions(actions)
         braked = self._boxed_in & self.alive if self.mask_config.fallback_brake else np.zeros(self.num_uavs, dtype=bool)
         refine = brake_where_boxed_in(refine, braked)
-        retreat = retreat_rows(braked, self._obs_velocity, self.mask_config)
         world, s = self.world, self.world.state
         heading = self._headings(s)
-        traj = plan_primitives(s.pos, s.vel, self._acc, index, refine, heading, world.params,
-                               reverse=retreat if retreat.any() else None, **self.planner_kwargs)
+        traj = plan_primitives(s.pos, s.vel, self._acc, index, refine, heading, world.params, **self.planner_kwargs)
 
         t0 = self.time
         taus = np.arange(1, self.ticks_per_step + 1) * world.ctrl_dt
@@ -486,7 +483,7 @@ class FormationTrackingEnv(ParallelEnv):
             i = self.agent_index[a]
             info = {"reward_terms": {k: float(v[i]) for k, v in terms.items()}, "step_metrics": dict(step_metrics),
                     "contact": bool(contact_any[i]), "collision": bool(contact_hit[i]), "crashed": bool(newly_dead[i]),
-                    "braked": bool(braked[i]), "retreated": bool(retreat[i])}
+                    "braked": bool(braked[i])}
             if episode is not None:
                 info["episode"] = dict(episode)
             infos[a] = info
@@ -628,8 +625,6 @@ class FormationTrackingEnv(ParallelEnv):
             masks = mask_from_clearance(clear, self.mask_config.fallback_tolerance)  # = action_mask.primitive_mask
             self._boxed_in[:] = False
             self._boxed_in[idx] = boxed_in(clear)
-            self._obs_velocity[:] = 0.0
-            self._obs_velocity[idx] = own[idx, :3]
             for a, m_row in zip(agents, masks):
                 obs[a]["primitive_mask"] = m_row
         return obs

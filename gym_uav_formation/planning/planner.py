@@ -27,7 +27,6 @@ def plan_primitives(
     library: PrimitiveLibrary | None = None,
     bounds: RefinementBounds | None = None,
     clip: bool = False,
-    reverse: np.ndarray | None = None,
     return_info: bool = False,
     **feasibility_kwargs: Any,
 ) -> QuinticTrajectory | tuple[QuinticTrajectory, dict[str, Any]]:
@@ -36,13 +35,12 @@ def plan_primitives(
     ``pT = p0 + q'``; ``v_T``, ``a_T`` come from the refinement (world frame). The refinement bounds
     default to :meth:`RefinementBounds.from_params` with the same limits as the feasibility check.
     Extra keyword arguments go to :func:`make_feasible_trajectory`; with ``return_info`` the info
-    dict also holds the :class:`TerminalState` under ``"terminal"``. ``reverse`` (N,) bool mirrors those rows'
-    terminal states behind the UAV (:func:`refine_primitives`).
+    dict also holds the :class:`TerminalState` under ``"terminal"``.
     """
     library = PrimitiveLibrary() if library is None else library
     limits = resolve_limits(params)
     bounds = RefinementBounds.from_params(library=library, limits=limits) if bounds is None else bounds
-    term = refine_primitives(index, action, heading, library=library, bounds=bounds, clip=clip, reverse=reverse)
+    term = refine_primitives(index, action, heading, library=library, bounds=bounds, clip=clip)
     p0 = np.asarray(p0, dtype=float)
     out = make_feasible_trajectory(
         p0, v0, a0, p0 + term.offset, term.velocity, term.acceleration, limits,

@@ -362,7 +362,6 @@ def refine_primitives(
     library: PrimitiveLibrary | None = None,
     bounds: RefinementBounds | None = None,
     clip: bool = False,
-    reverse: np.ndarray | None = None,
 ) -> TerminalState:
     """Terminal state of primitives ``index`` (N,) refined by normalized actions ``action`` (N, 9).
 
@@ -373,9 +372,6 @@ def refine_primitives(
         library: primitive library (default ``PrimitiveLibrary()``).
         bounds: refinement bounds (default ``RefinementBounds.from_params(None, library)``).
         clip: clip finite out-of-range actions to ``[-1, 1]`` instead of raising.
-        reverse: (N,) bool, optional: rows whose terminal state is mirrored through the library frame's
-            y-z plane (its x components negated, azimuth ``pi - phi'``), so the segment ends behind the UAV
-            instead of ahead of it (the retreat of :attr:`~gym_uav_formation.action_mask.MaskConfig.fallback_retreat_speed`).
 
     Returns:
         :class:`TerminalState` with world-frame offset (N, 3), velocity (N, 3), acceleration (N, 3).
@@ -393,14 +389,6 @@ def refine_primitives(
     offset = _spherical(distance, elevation, azimuth)
     velocity = bounds.max_speed * _ball(u[:, 3:6])
     acceleration = bounds.max_accel * _ball(u[:, 6:9])
-    if reverse is not None:
-        rows = np.asarray(reverse, dtype=bool)
-        if rows.shape != idx.shape:
-            raise ValueError(f"reverse must be (N,) bool with N = {idx.shape[0]}, got shape {rows.shape}")
-        if rows.any():
-            for x in (offset, velocity, acceleration):
-                x[rows, 0] *= -1.0
-            azimuth = np.where(rows, np.pi - azimuth, azimuth)
     h = library._heading(heading, idx.shape[0])
     if h is not None:
         offset, velocity, acceleration = (heading_rotation(x, h) for x in (offset, velocity, acceleration))
