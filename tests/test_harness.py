@@ -208,3 +208,22 @@ def test_freer_definitions_ask_for_less_motion():
     motion = {n: np.sum((desired_configuration(n, positions, template, anchor, anchor) - positions) ** 2)
               for n in DEFINITION_NAMES}
     assert motion["graph"] < motion["distance"] < motion["displacement"] <= motion["position"] + 1e-9
+
+
+def test_a_network_controller_gives_the_same_episode_in_process_and_in_workers():
+    """Torch's sums differ with its thread count (at about 1e-7 m here), so both paths fly on one thread; the
+    caller's own setting comes back afterwards."""
+    import torch
+
+    cfg = dict(scenario="paper-low", controller="mappo", seeds=[8040, 3], num_uavs=6, dynamics="kinematic", max_steps=12)
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        serial = evaluate(EvalConfig(**cfg, workers=1), progress=False)
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
+    parallel = evaluate(EvalConfig(**cfg, workers=2), progress=False)
+    for a, b in zip(serial, parallel):
+        assert a["metrics"] == b["metrics"]
+        np.testing.assert_array_equal(a["trajectory"]["positions"], b["trajectory"]["positions"])

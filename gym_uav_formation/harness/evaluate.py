@@ -1,7 +1,8 @@
 """Evaluate a controller over seeds: one fresh env and controller per episode, episodes in parallel processes.
 
 Every episode is independent (its env is built from the config and reset with its seed, its
-controller is built from the spec), so the metrics do not depend on ``workers``.
+controller is built from the spec, and a torch network runs on one thread in a worker and in-process alike), so
+the metrics do not depend on ``workers``.
 """
 
 from __future__ import annotations
@@ -120,9 +121,11 @@ def run_episode_job(config: EvalConfig, seed: int, video: Optional[str] = None, 
     ctrl = make_controller(config.controller, **config.controller_kwargs)
     asked = controller_env_kwargs(ctrl)
     env = _make_env(config, render=bool(video), controller_kwargs=asked)
+    torch = sys.modules.get("torch")
+    threads = torch.get_num_threads() if torch is not None else None
     try:
-        if "torch" in sys.modules and multiprocessing.parent_process() is not None:
-            sys.modules["torch"].set_num_threads(1)  # one thread per worker process
+        if torch is not None:  # one thread, in a worker or in-process: a network's sums differ with the thread count
+            torch.set_num_threads(1)
         started = False
 
         def policy(e, obs: dict) -> dict:
@@ -139,6 +142,8 @@ def run_episode_job(config: EvalConfig, seed: int, video: Optional[str] = None, 
                 "env_kwargs": {**asked, **config.env_kwargs}}  # what the env was built with beyond the config's fields
     finally:
         env.close()
+        if threads is not None:  # an in-process caller gets its own setting back
+            torch.set_num_threads(threads)
 
 
 def _run(job: Job) -> dict:
