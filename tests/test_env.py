@@ -188,6 +188,31 @@ def test_reset_without_seed_continues_and_seed_replays():
     env.close()
 
 
+def test_episode_metrics_count_the_contact_ticks_by_what_was_touched():
+    """uav_0 flies through a cylinder (contacts not terminating): its ticks are the collision rate's numerator, all
+    of them obstacle contacts."""
+    probe = FormationTrackingEnv(num_uavs=4, formation="square", start_jitter=0.0, **FAST)
+    probe.reset(seed=0)
+    slot = probe.world.state.pos[0]
+    probe.close()
+    field = CylinderField.from_rows([(slot[0] + 3.0, slot[1], 0.4, 6.0)])
+    env = FormationTrackingEnv(num_uavs=4, formation="square", obstacles=field, dynamics="kinematic", max_steps=12,
+                               start_jitter=0.0)
+    env.reset(seed=0)
+    while env.agents:
+        _, _, _, _, infos = env.step(straight(env))
+    ep = next(iter(infos.values()))["episode"]
+    ticks = 1 + env.steps * env.ticks_per_step  # the record starts with the reset's row
+    assert ep["contact_ticks"] > 0
+    assert ep["contact_ticks"] == round(ep["collision_rate_pct"] / 100.0 * ticks * env.num_uavs)
+    assert ep["contact_ticks_obstacle"] == ep["contact_ticks"]
+    assert ep["contact_ticks_uav"] == 0 and ep["contact_ticks_ground"] == 0
+    env.reset(seed=0)  # the counts start again
+    env.step(straight(env))
+    assert env.episode_metrics()["contact_ticks_obstacle"] == 0
+    env.close()
+
+
 def test_agent_terminated_mid_episode_and_others_continue():
     probe = FormationTrackingEnv(num_uavs=4, formation="square", start_jitter=0.0, **FAST)
     probe.reset(seed=0)

@@ -34,6 +34,10 @@ STATE_PER_AGENT = 11  # p_j - target (3), v_j (3), grad f_j (3), kappa_j, alive
 FormationSpec = Union[str, np.ndarray, Sequence]
 
 
+CONTACT_KINDS = ("obstacle", "uav", "ground")
+"""What a contact of :attr:`FlightLog` touched; ``episode_metrics()["contact_ticks_<kind>"]`` counts each."""
+
+
 def _rotate_to_heading(vectors: np.ndarray, heading: np.ndarray) -> np.ndarray:
     """World vectors (N, ..., 3) into each agent's heading frame (x along heading, y left, z up)."""
     c, s = np.cos(heading), np.sin(heading)
@@ -379,6 +383,7 @@ class FormationTrackingEnv(ParallelEnv):
         self._record = {"times": [0.0], "positions": [start.copy()], "targets": [t_pos.copy()],
                         "contacts": [np.zeros(self.num_uavs, dtype=bool)], "templates": [template],
                         "velocities": [np.zeros((self.num_uavs, 3))]}
+        self._contact_ticks = {k: 0 for k in CONTACT_KINDS}  # (tick, live UAV) pairs in contact, by what was touched
         self._needs_reset = False
         if self._renderer is not None:
             self._renderer.reset()
@@ -440,6 +445,8 @@ class FormationTrackingEnv(ParallelEnv):
         taus = np.arange(1, self.ticks_per_step + 1) * world.ctrl_dt
         log = world.fly(*(traj.evaluate(taus, order=o) for o in range(3)))
         live = self.alive[None]
+        for kind in CONTACT_KINDS:
+            self._contact_ticks[kind] += int((getattr(log, kind) & live).sum())
         contact_any = (log.any & live).any(axis=0)
         contact_hit = ((log.obstacle | log.uav) & live).any(axis=0)  # what the penalty counts
         rec = self._record
@@ -675,6 +682,11 @@ class FormationTrackingEnv(ParallelEnv):
         # crash early are otherwise easy to misread
         out["completed_pct"] = 100.0 * self.steps / max(self.planned_steps, 1)
         out["alive_pct"] = 100.0 * float(self.alive.mean())
+        # what the collision rate counts, split by what was touched (a tick can touch two kinds)
+        contacts = np.asarray(r["contacts"], dtype=bool)
+        out["contact_ticks"] = int(contacts.sum())
+        for kind in CONTACT_KINDS:
+            out[f"contact_ticks_{kind}"] = self._contact_ticks[kind]
         return out
 
     # ------------------------------------------------------------------ rendering and lifecycle
