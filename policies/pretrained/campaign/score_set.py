@@ -52,7 +52,8 @@ def score(results: list[dict]) -> dict:
 
 def rule_summary(results: list[dict], num_uavs: int) -> dict:
     """The fields a run's rules compare (``mm1/rules.py``, ``pb26/score.py``): mean and median tracking error,
-    UAVs lost, alive at end, mean collision rate, episodes with a contact, formation error, and the per-seed rows."""
+    UAVs lost, alive at end, mean collision rate, episodes with a contact, the contact ticks by kind (episodes of the
+    twenty-seventh session on), formation error, and the per-seed rows."""
     m = [r["metrics"] for r in results]
     tracking = np.array([x["tracking_error_m"] for x in m])
     return {"episodes": len(m), "tracking_mean_m": float(tracking.mean()), "tracking_median_m": float(np.median(tracking)),
@@ -60,6 +61,8 @@ def rule_summary(results: list[dict], num_uavs: int) -> dict:
             "alive_pct": float(np.mean([x["alive_pct"] for x in m])),
             "collision_rate_pct": float(np.mean([x["collision_rate_pct"] for x in m])),
             "episodes_with_contact": int(sum(x["any_collision"] > 0 for x in m)),
+            **({f"contact_ticks{k}": int(sum(x[f"contact_ticks{k}"] for x in m))
+                for k in ("", "_obstacle", "_uav", "_ground")} if all("contact_ticks" in x for x in m) else {}),
             "formation_error_pct": float(np.mean([x["formation_error_pct"] for x in m])),
             "per_seed": [{"seed": r["seed"], **{k: r["metrics"][k] for k in ("tracking_error_m", "alive_pct", "collision_rate_pct")}}
                          for r in results]}
