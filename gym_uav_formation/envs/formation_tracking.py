@@ -35,7 +35,7 @@ FormationSpec = Union[str, np.ndarray, Sequence]
 
 
 CONTACT_KINDS = ("obstacle", "uav", "ground")
-"""What a contact of :attr:`FlightLog` touched; ``episode_metrics()["contact_ticks_<kind>"]`` counts each."""
+"""What a contact of :class:`~gym_uav_formation.sim.world.FlightLog` touched (its boolean fields); ``episode_metrics()["contact_ticks_<kind>"]`` counts each."""
 
 
 def _rotate_to_heading(vectors: np.ndarray, heading: np.ndarray) -> np.ndarray:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gym_uav_formation.envs.formation_tracking import CONTACT_KINDS
 from gym_uav_formation.harness.commands import parse_seeds
 from gym_uav_formation.harness.evaluate import EvalConfig, evaluate
 
@@ -62,7 +63,7 @@ def rule_summary(results: list[dict], num_uavs: int) -> dict:
             "collision_rate_pct": float(np.mean([x["collision_rate_pct"] for x in m])),
             "episodes_with_contact": int(sum(x["any_collision"] > 0 for x in m)),
             **({f"contact_ticks{k}": int(sum(x[f"contact_ticks{k}"] for x in m))
-                for k in ("", "_obstacle", "_uav", "_ground")} if all("contact_ticks" in x for x in m) else {}),
+                for k in ("", *(f"_{kind}" for kind in CONTACT_KINDS))} if all("contact_ticks" in x for x in m) else {}),
             "formation_error_pct": float(np.mean([x["formation_error_pct"] for x in m])),
             "per_seed": [{"seed": r["seed"], **{k: r["metrics"][k] for k in ("tracking_error_m", "alive_pct", "collision_rate_pct")}}
                          for r in results]}
